@@ -1,0 +1,3 @@
+from drake_exo.cli import main
+
+raise SystemExit(main())
