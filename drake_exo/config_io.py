@@ -13,7 +13,7 @@ from pathlib import Path
 
 from pydrake.common.yaml import yaml_dump, yaml_load, yaml_load_typed
 
-__all__ = ["ConfigError", "load_typed", "check_positive", "check_nonnegative"]
+__all__ = ["ConfigError", "check_nonnegative", "check_positive", "load_typed"]
 
 
 class ConfigError(ValueError):
@@ -104,7 +104,7 @@ def load_typed(schema, *, filename: str | Path | None = None, data: str | None =
         data = Path(filename).read_text()
     try:
         raw = yaml_load(data=data) if data.strip() else {}
-    except Exception as e:  # noqa: BLE001 - the YAML parser's own error types vary
+    except Exception as e:
         raise ConfigError(source, "<file>", f"not valid YAML: {e}") from None
     raw = raw if raw is not None else {}
     _check(schema, raw, "", source)

@@ -14,7 +14,7 @@ import numpy as np
 
 from drake_exo.config_io import ConfigError, check_nonnegative, check_positive
 
-__all__ = ["DesiredTrajectoryConfig", "DesiredTrajectory"]
+__all__ = ["DesiredTrajectory", "DesiredTrajectoryConfig"]
 
 
 @dataclasses.dataclass

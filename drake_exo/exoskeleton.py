@@ -13,15 +13,22 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
-from pydrake.multibody.tree import RotationalInertia, SpatialInertia, UnitInertia
+from pydrake.multibody.tree import SpatialInertia, UnitInertia
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_exo import MODELS_DIR
 from drake_exo.config_io import ConfigError
 from drake_exo.subjects import ArmSegment, SubjectConfig, load_subject, resolve_path
 
-__all__ = ["ArmGeometry", "ExoskeletonPlant", "AddExoskeletonPlant", "arm_geometry",
-           "JOINTS", "LINKS", "HANDLE_BODY"]
+__all__ = [
+    "HANDLE_BODY",
+    "JOINTS",
+    "LINKS",
+    "AddExoskeletonPlant",
+    "ArmGeometry",
+    "ExoskeletonPlant",
+    "arm_geometry",
+]
 
 #: Joint names in generalized-coordinate order (shoulder flexion, elbow flexion).
 JOINTS = ("shoulder", "elbow")

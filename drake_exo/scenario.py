@@ -21,7 +21,7 @@ from drake_exo.impedance_model import ImpedanceConfig
 from drake_exo.subjects import SubjectConfig
 from drake_exo.trajectory_reshaper import ReshapingConfig
 
-__all__ = ["Scenario", "load_scenario", "scenario_path", "SCENARIOS_DIR", "DEFAULT_SCENARIO"]
+__all__ = ["DEFAULT_SCENARIO", "SCENARIOS_DIR", "Scenario", "load_scenario", "scenario_path"]
 
 SCENARIOS_DIR = MODELS_DIR / "scenarios"
 DEFAULT_SCENARIO = SCENARIOS_DIR / "subject1.yaml"
@@ -83,7 +83,7 @@ def _override_yaml(override: str, source: str) -> str:
         raise ConfigError(source, override, "an override reads FIELD.PATH=VALUE")
     try:
         tree = yaml_load(data=f"v: {value}")["v"]
-    except Exception as e:  # noqa: BLE001
+    except Exception as e:
         raise ConfigError(source, key, f"value is not valid YAML: {e}") from None
     for part in reversed(key.split(".")):
         tree = {part: tree}

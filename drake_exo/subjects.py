@@ -11,8 +11,14 @@ from pathlib import Path
 from drake_exo import MODELS_DIR
 from drake_exo.config_io import ConfigError, check_positive, load_typed
 
-__all__ = ["SubjectConfig", "Subject", "ArmSegment", "SegmentFractions", "load_subject",
-           "resolve_path"]
+__all__ = [
+    "ArmSegment",
+    "SegmentFractions",
+    "Subject",
+    "SubjectConfig",
+    "load_subject",
+    "resolve_path",
+]
 
 
 @dataclasses.dataclass
@@ -29,6 +35,14 @@ class SubjectConfig:
     model: str = "package://drake_exo/exoskeleton.urdf"
     subjects_file: str = "package://drake_exo/subjects.yaml"
     anthropometry_file: str = "package://drake_exo/anthropometry.yaml"
+
+    def validate(self, source: str) -> None:
+        """Checks the files exist, the subject is known and the masses are positive."""
+        for field in ("model", "subjects_file", "anthropometry_file"):
+            path = resolve_path(getattr(self, field))
+            if not path.is_file():
+                raise ConfigError(source, f"subject.{field}", f"no such file: {path}")
+        load_subject(self, {"upper_arm": 1.0, "forearm": 1.0}, source)
 
 
 @dataclasses.dataclass

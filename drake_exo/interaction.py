@@ -1,0 +1,55 @@
+"""Where the human force meets the plant and the controller (Fig. 2, DESIGN section 2).
+
+``HandleForce`` applies the true task-space force F_h [N] at the handle of the plant as an
+ExternallyAppliedSpatialForce; ``InteractionTorque`` turns the *measured* force into the
+τ_e = Jᵀ F_h [N m] the controller cancels in (43).
+"""
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import ExternallyAppliedSpatialForce
+from pydrake.systems.framework import LeafSystem
+
+from drake_exo.kinematics import ArmKinematics
+
+__all__ = ["HandleForce", "InteractionTorque"]
+
+
+class HandleForce(LeafSystem):
+    """Input ``F_h`` (2: world x, z) -> output ``spatial_force`` for the plant's
+    ``applied_spatial_force`` port, a pure force at the handle body's origin."""
+
+    def __init__(self, handle_body_index):
+        super().__init__()
+        self._force = self.DeclareVectorInputPort("F_h", 2)
+        self._body_index = handle_body_index
+        self.DeclareAbstractOutputPort(
+            "spatial_force",
+            lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
+            self._calc, prerequisites_of_calc={self._force.ticket()})
+
+    def _calc(self, context, output: AbstractValue) -> None:
+        fx, fz = self._force.Eval(context)
+        applied = ExternallyAppliedSpatialForce()
+        applied.body_index = self._body_index
+        applied.p_BoBq_B = np.zeros(3)
+        applied.F_Bq_W = SpatialForce(np.zeros(3), np.array([fx, 0.0, fz]))
+        output.set_value([applied])
+
+
+class InteractionTorque(LeafSystem):
+    """Inputs ``state`` (4: [q; q̇]) and ``F_measured`` (2) -> output ``tau_e`` = Jᵀ F (2)."""
+
+    def __init__(self, kinematics: ArmKinematics):
+        super().__init__()
+        self._kinematics = kinematics
+        self._state = self.DeclareVectorInputPort("state", 4)
+        self._force = self.DeclareVectorInputPort("F_measured", 2)
+        self.DeclareVectorOutputPort(
+            "tau_e", 2, self._calc,
+            prerequisites_of_calc={self._state.ticket(), self._force.ticket()})
+
+    def _calc(self, context, output) -> None:
+        q = self._state.Eval(context)[:2]
+        output.SetFromVector(self._kinematics.jacobian(q).T @ self._force.Eval(context))

@@ -1,0 +1,46 @@
+"""Shared fixtures: model-file facts read independently of drake_exo's own code."""
+
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+from pydrake.common.yaml import yaml_load
+
+from drake_exo import MODELS_DIR
+
+
+def _xyz(element, attribute="xyz"):
+    return np.array([float(v) for v in element.get(attribute).split()])
+
+
+@pytest.fixture(scope="session")
+def urdf_facts() -> dict:
+    """Masses, centre-of-mass offsets, inertias, joint origins, limits and damping,
+    read straight from models/exoskeleton.urdf with an XML parser."""
+    root = ET.parse(MODELS_DIR / "exoskeleton.urdf").getroot()
+    links = {}
+    for link in root.findall("link"):
+        inertial = link.find("inertial")
+        if inertial is not None:
+            links[link.get("name")] = dict(
+                mass=float(inertial.find("mass").get("value")),
+                com=_xyz(inertial.find("origin")),
+                iyy=float(inertial.find("inertia").get("iyy")))
+    joints = {}
+    for joint in root.findall("joint"):
+        entry = dict(origin=_xyz(joint.find("origin")), type=joint.get("type"))
+        limit, dynamics = joint.find("limit"), joint.find("dynamics")
+        if limit is not None:
+            entry.update(lower=float(limit.get("lower")), upper=float(limit.get("upper")),
+                         effort=float(limit.get("effort")))
+        if dynamics is not None:
+            entry["damping"] = float(dynamics.get("damping"))
+        joints[joint.get("name")] = entry
+    return dict(links=links, joints=joints)
+
+
+@pytest.fixture(scope="session")
+def human_data() -> dict:
+    """The raw subject and anthropometry tables."""
+    return dict(subjects=yaml_load(filename=str(MODELS_DIR / "subjects.yaml")),
+                segments=yaml_load(filename=str(MODELS_DIR / "anthropometry.yaml")))
