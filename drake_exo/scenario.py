@@ -50,8 +50,8 @@ class Scenario:
     duration: float = 20.0
     #: Seeds every random source of the run (sensor noise, Monte Carlo draws).
     seed: int = 0
-    #: Where the scenario was read from (set by ``load_scenario``, not read from YAML).
-    source: str = "<defaults>"
+    #: Where the scenario was read from: set by ``load_scenario``; not a YAML field.
+    source = "<defaults>"
 
     def validate(self) -> None:
         """Checks value ranges of every section; raises ConfigError naming the field."""
@@ -97,8 +97,6 @@ def load_scenario(name_or_path: str | Path | None = None,
     if not path.is_file():
         raise ConfigError(str(path), "<file>", "no such scenario file")
     scenario = load_typed(Scenario, filename=path)
-    if scenario.source != "<defaults>":
-        raise ConfigError(str(path), "source", "is set by the loader, not by the file")
     for override in overrides:
         scenario = load_typed(Scenario, data=_override_yaml(override, "--set"),
                               defaults=scenario)
