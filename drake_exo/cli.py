@@ -1,0 +1,123 @@
+"""The ``drake-exo`` command: simulate, render the diagram, verify, list scenarios."""
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from drake_exo.config_io import ConfigError
+from drake_exo.scenario import SCENARIOS_DIR, load_scenario
+
+__all__ = ["main"]
+
+EXIT_FAILED = 1  # the run or a verified claim failed
+EXIT_BAD_INPUT = 2  # a bad scenario, file or argument
+
+
+def _add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "scenario", nargs="?", default=None,
+        help="a scenario file, or the name of a shipped one "
+             f"({', '.join(p.stem for p in sorted(SCENARIOS_DIR.glob('*.yaml')))}); "
+             "default: subject1")
+    parser.add_argument(
+        "--set", dest="overrides", action="append", default=[], metavar="FIELD=VALUE",
+        help="override one scenario field, e.g. --set controller.k_d=0.25 (repeatable)")
+
+
+def _simulate(args) -> int:
+    from drake_exo.figures import plot_run
+    from drake_exo.rendering import render_diagram
+    from drake_exo.results import ResultsWriter, derived_signals, summarize
+    from drake_exo.simulation import simulate
+
+    scenario = load_scenario(args.scenario, args.overrides)
+    if args.duration is not None:
+        scenario.duration = args.duration
+        scenario.validate()
+    writer = ResultsWriter(args.out)
+    try:
+        print(f"simulating {scenario.source} for {scenario.duration} s "
+              f"-> {writer.out}", file=sys.stderr)
+        result = simulate(scenario, integrator=args.integrator, accuracy=args.accuracy,
+                          progress=not args.quiet)
+        summary = summarize(result)
+        writer.write(result, summary)
+        if not args.no_figures:
+            signals = dict(result.signals)
+            signals.update(derived_signals(result))
+            plot_run(signals, scenario.controller.k_d, writer.path / "figures",
+                     title=scenario.description)
+            render_diagram(result.exo.diagram, writer.path / "diagram.svg")
+    except BaseException:
+        writer.abort()
+        raise
+    out = writer.commit()
+    print(json.dumps({k: summary[k] for k in ("real_time_factor", "max_z1_norm", "k_d",
+                                              "rms_error_rad", "human_effort",
+                                              "pdnn_max_gap")}, indent=1))
+    print(f"results written to {out}", file=sys.stderr)
+    return 0
+
+
+def _diagram(args) -> int:
+    from drake_exo.diagram import build_diagram
+    from drake_exo.rendering import render_diagram
+
+    scenario = load_scenario(args.scenario, args.overrides)
+    path = render_diagram(build_diagram(scenario).diagram, args.out, args.depth)
+    print(f"diagram written to {path}", file=sys.stderr)
+    return 0
+
+
+def _list(args) -> int:
+    for path in sorted(SCENARIOS_DIR.glob("*.yaml")):
+        print(f"{path.stem:24s} {load_scenario(path).description}")
+    return 0
+
+
+def make_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="drake-exo",
+        description="Trajectory reshaping and BLF adaptive control of an upper-limb "
+                    "exoskeleton (Fig. 2 of the paper) on Drake.")
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    sim = commands.add_parser("simulate", help="run a scenario and write a results folder")
+    _add_scenario_arguments(sim)
+    sim.add_argument("--out", required=True, type=Path, help="results folder to write")
+    sim.add_argument("--integrator", default=None,
+                     help="Drake integration scheme (overrides simulator.integration_scheme)")
+    sim.add_argument("--accuracy", default=None, type=float,
+                     help="integrator accuracy (overrides simulator.accuracy)")
+    sim.add_argument("--duration", default=None, type=float,
+                     help="simulated time [s] (overrides duration)")
+    sim.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    sim.add_argument("--quiet", action="store_true", help="no progress line")
+    sim.set_defaults(run=_simulate)
+
+    dia = commands.add_parser("diagram", help="render the diagram with Graphviz")
+    _add_scenario_arguments(dia)
+    dia.add_argument("--out", required=True, type=Path, help="FILE.svg or FILE.png")
+    dia.add_argument("--depth", type=int, default=2, choices=(1, 2),
+                     help="1: top-level blocks only; 2: one level deeper (default)")
+    dia.set_defaults(run=_diagram)
+
+    lst = commands.add_parser("list", help="list the shipped scenarios")
+    lst.set_defaults(run=_list)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = make_parser().parse_args(argv)
+    try:
+        return args.run(args)
+    except ConfigError as e:
+        print(f"drake-exo: error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except (OSError, ValueError) as e:
+        print(f"drake-exo: error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except RuntimeError as e:
+        print(f"drake-exo: the run failed: {e}", file=sys.stderr)
+        return EXIT_FAILED

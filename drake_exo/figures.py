@@ -1,0 +1,140 @@
+"""Figures of one run, after the paper's Figs. 5(a)-(f) and 8, and the Fig. 9 overlay."""
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+__all__ = ["plot_run", "plot_subject_overlay", "FIGURES"]
+
+JOINT_NAMES = ("shoulder", "elbow")
+#: The PNG files ``plot_run`` writes, with what each shows.
+FIGURES = {
+    "joint_tracking.png": "Fig. 5(a)(b): original desired, reshaped, compliant reference, actual",
+    "tracking_error.png": "Fig. 5(c): z1 per joint and ‖z1‖ with the ±k_d barrier",
+    "interaction_force.png": "Fig. 5(d): interaction force F_h (true and measured)",
+    "observer.png": "Fig. 5(e): disturbance observer f̂ beside the true f_dis",
+    "torque.png": "Fig. 5(f): joint torque τ (commanded and applied)",
+    "weights.png": "Fig. 8: norms of the network weights",
+    "reshaping.png": "task-space x_d*, reshaped x_d and the PDNN's gap to the exact optimum",
+}
+
+
+def _diag(signals: dict, prefix: str) -> np.ndarray:
+    keys = sorted(k for k in signals if k.startswith(f"diag_{prefix}"))
+    return np.column_stack([signals[k] for k in keys])
+
+
+def _save(fig, path: Path) -> None:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_run(signals: dict, k_d: float, out_dir: Path, title: str = "") -> list[Path]:
+    """Writes the FIGURES of one run into ``out_dir``; returns their paths."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    t = signals["t"]
+    q = signals["state"][:, :2]
+    paths = []
+
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for j, ax in enumerate(axes):
+        ax.plot(t, signals["q_d_star"][:, j], "k--", label="original desired $q_d^*$")
+        ax.plot(t, signals["q_d"][:, j], "C1", label="reshaped (IK of $x_d$)")
+        ax.plot(t, signals["q_r"][:, j], "C2", lw=1, label="compliant reference $q_r^*$")
+        ax.plot(t, q[:, j], "C0", lw=1, label="actual $q$")
+        ax.set_ylabel(f"{JOINT_NAMES[j]} [rad]")
+        ax.set_title(f"({'ab'[j]}) {JOINT_NAMES[j]} joint")
+    axes[0].legend(fontsize=8, loc="best")
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle(title)
+    paths.append(out_dir / "joint_tracking.png")
+    _save(fig, paths[-1])
+
+    z1 = q - signals["q_r"]
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    for j in range(2):
+        ax.plot(t, z1[:, j], label=f"$z_{{1}}$ {JOINT_NAMES[j]}")
+    ax.plot(t, np.linalg.norm(z1, axis=1), "k", lw=1, label=r"$\|z_1\|$")
+    for sign in (1, -1):
+        ax.axhline(sign * k_d, color="r", ls="--", lw=1)
+    ax.set_ylim(-1.1 * k_d, 1.1 * k_d)
+    ax.set(xlabel="t [s]", ylabel="[rad]", title=r"(c) tracking error, barrier $\pm k_d$")
+    ax.legend(fontsize=8)
+    paths.append(out_dir / "tracking_error.png")
+    _save(fig, paths[-1])
+
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    for j, axis in enumerate(("x", "z")):
+        ax.plot(t, signals["F_h"][:, j], f"C{j}", label=f"$F_{axis}$ true")
+        ax.plot(t, signals["F_measured"][:, j], f"C{j}", lw=0.6, alpha=0.6,
+                label=f"$F_{axis}$ measured")
+    ax.set(xlabel="t [s]", ylabel="[N]", title="(d) interaction force $F_h$")
+    ax.legend(fontsize=8)
+    paths.append(out_dir / "interaction_force.png")
+    _save(fig, paths[-1])
+
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    f_hat = _diag(signals, "f_hat")
+    for j in range(2):
+        ax.plot(t, f_hat[:, j], f"C{j}", label=rf"$\hat f$ {JOINT_NAMES[j]}")
+        ax.plot(t, signals["f_dis"][:, j], f"C{j}--", lw=1, label=f"$f_{{dis}}$ {JOINT_NAMES[j]}")
+    ax.set(xlabel="t [s]", title=r"(e) disturbance observer $\hat f$")
+    ax.legend(fontsize=8)
+    paths.append(out_dir / "observer.png")
+    _save(fig, paths[-1])
+
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    for j in range(2):
+        ax.plot(t, signals["tau"][:, j], f"C{j}", label=rf"$\tau$ {JOINT_NAMES[j]} (applied)")
+        ax.plot(t, signals["tau_command"][:, j], f"C{j}:", lw=1, label="commanded")
+    ax.set(xlabel="t [s]", ylabel="[N m]", title=r"(f) joint torque $\tau$")
+    ax.legend(fontsize=8)
+    paths.append(out_dir / "torque.png")
+    _save(fig, paths[-1])
+
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    for net in ("D", "C", "G", "d"):
+        key = f"diag_W_{net}_norm"
+        if key in signals:
+            ax.plot(t, signals[key], label=rf"$\|\hat W_{net}\|$")
+    ax.set(xlabel="t [s]", title="Fig. 8: network weight norms")
+    ax.legend(fontsize=8)
+    paths.append(out_dir / "weights.png")
+    _save(fig, paths[-1])
+
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    for j, axis in enumerate(("x", "z")):
+        axes[0].plot(t, signals["x_d_star"][:, j], f"C{j}--", lw=1, label=f"${axis}_d^*$")
+        axes[0].plot(t, signals["x_d"][:, j], f"C{j}", label=f"${axis}_d$ reshaped")
+    axes[0].set(ylabel="[m]", title="task-space reference")
+    axes[0].legend(fontsize=8)
+    gap = np.maximum(signals["gap"][:, 0], 1e-12)
+    axes[1].semilogy(t, gap)
+    axes[1].set(xlabel="t [s]", ylabel="relative gap", title="PDNN gap to the exact QP optimum")
+    paths.append(out_dir / "reshaping.png")
+    _save(fig, paths[-1])
+    return paths
+
+
+def plot_subject_overlay(runs: dict[str, dict], out_path: Path) -> Path:
+    """Fig. 9: the joint trajectories of several subjects on one desired trajectory."""
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for i, (name, signals) in enumerate(runs.items()):
+        t = signals["t"]
+        for j, ax in enumerate(axes):
+            if i == 0:
+                ax.plot(t, signals["q_d_star"][:, j], "k--", lw=1, label="original desired")
+            ax.plot(t, signals["state"][:, j], f"C{i}", label=f"{name} actual")
+            ax.plot(t, signals["q_d"][:, j], f"C{i}:", lw=1, label=f"{name} reshaped")
+    for j, ax in enumerate(axes):
+        ax.set_ylabel(f"{JOINT_NAMES[j]} [rad]")
+    axes[0].legend(fontsize=7, ncol=2)
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle("Fig. 9: three subjects, second desired trajectory")
+    _save(fig, out_path)
+    return out_path
