@@ -7,6 +7,9 @@ A model of a 6-axis F/T sensor reduced to the two task axes (world x, z):
     τ ẏ           = u − y,                         τ = 1 / (2π cutoff_frequency)
     F_measured    = deadband(y)                    (y = u when there is no filter)
 
+or, with ``sampled: true``, the same filter in discrete time at the sample rate, its output
+held between samples (what a sampled sensor and its DSP deliver).
+
 The noise samples n_k are a pure function of (seed, k): the k-th sample of a counter-based
 stream, so a run is reproducible, the same seed gives the same signal, and the samples do not
 depend on the integrator's steps. The held sample lives in the Context's discrete state and is
@@ -18,6 +21,7 @@ are read without the bias a plain soft threshold would leave.
 """
 
 import dataclasses
+import math
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
@@ -54,6 +58,12 @@ class ForceSensorConfig:
     cutoff_frequency: float = 20.0
     #: Rate at which the noise sample is refreshed [Hz] (noise is white up to half of it).
     sample_rate: float = 200.0
+    #: False: the filter is continuous state (module docstring). True: a sampled sensor,
+    #: the filter runs in discrete time at ``sample_rate``, y_k = a y_{k−1} + (1 − a) u(t_k)
+    #: with a = exp(−T_s / τ) (the zero-order-hold pole; a = 0 without a filter), and
+    #: F_measured = deadband(y_k) is held on [t_k, t_k + T_s). Noise driving a continuous 20 Hz
+    #: filter makes error-controlled integrators take ~5 steps per sample; sampled costs one.
+    sampled: bool = False
 
     def validate(self, source: str, prefix: str = "human_force.sensor") -> None:
         for name in ("noise_std", "bias"):
@@ -106,7 +116,8 @@ def noise_samples(seed: int, first: int, count: int) -> np.ndarray:
 class ForceSensor(LeafSystem):
     """Input ``F_true`` (2) [N] -> output ``F_measured`` (2) [N]; seeded, reproducible.
 
-    With the filter on, ``F_measured`` depends on state only (no direct feedthrough).
+    With a filter, or when ``sampled``, ``F_measured`` depends on state only (no direct
+    feedthrough); with neither it feeds through from ``F_true``.
     """
 
     def __init__(self, config: ForceSensorConfig, seed: int = 0):
@@ -118,16 +129,27 @@ class ForceSensor(LeafSystem):
         self._width = float(config.deadband)
         self._rate = float(config.sample_rate)
         self._noisy = bool(np.any(self._std > 0.0))
-        #: Memo of the pure function noise_samples (not state: any context may share it).
-        self._blocks: dict[int, np.ndarray] = {}
-
-        self._input = self.DeclareVectorInputPort("F_true", 2)
-        self._noise = self.DeclareDiscreteState(self._noise_at(0))
-        if self._noisy:
-            self.DeclarePeriodicDiscreteUpdateEvent(1.0 / self._rate, 0.0, self._refresh)
-
         self._tau = (filter_time_constant(config.cutoff_frequency)
                      if config.cutoff_frequency > 0.0 else None)
+        self._sampled = bool(config.sampled)
+        #: Memo of the pure function noise_samples (not state: any context may share it).
+        self._blocks: dict[int, np.ndarray] = {}
+        self._input = self.DeclareVectorInputPort("F_true", 2)
+        period = 1.0 / self._rate
+
+        if self._sampled:
+            # Discrete state y_k = a y_{k−1} + (1 − a) u(t_k), a the ZOH pole of τ ẏ = u − y.
+            self._a = math.exp(-period / self._tau) if self._tau is not None else 0.0
+            self.DeclareDiscreteState(2)
+            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._sample)
+            self.DeclareVectorOutputPort("F_measured", 2, self._calc_held,
+                                         prerequisites_of_calc={self.xd_ticket()})
+            return
+
+        # Discrete state: the held noise sample n_k.
+        self.DeclareDiscreteState(self._noise_at(0))
+        if self._noisy:
+            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._refresh)
         if self._tau is not None:
             self.DeclareContinuousState(2)
             self.DeclareVectorOutputPort("F_measured", 2, self._calc_filtered,
@@ -153,16 +175,23 @@ class ForceSensor(LeafSystem):
             self._blocks[block] = table
         return self._std * table[offset]
 
+    def _index(self, context) -> int:
+        return round(context.get_time() * self._rate)
+
     def _refresh(self, context, discrete_state) -> None:
-        k = round(context.get_time() * self._rate)
-        discrete_state.set_value(self._noise_at(k))
+        discrete_state.set_value(self._noise_at(self._index(context)))
+
+    def _sample(self, context, discrete_state) -> None:
+        u = self._input.Eval(context) + self._bias + self._noise_at(self._index(context))
+        y = context.get_discrete_state_vector().value()
+        discrete_state.set_value(self._a * y + (1.0 - self._a) * u)
 
     def _raw(self, context) -> np.ndarray:
         return (self._input.Eval(context) + self._bias
                 + context.get_discrete_state_vector().value())
 
     def DoCalcTimeDerivatives(self, context, derivatives) -> None:
-        if self._tau is None:
+        if self._tau is None or self._sampled:
             return
         y = context.get_continuous_state_vector().CopyToVector()
         derivatives.get_mutable_vector().SetFromVector((self._raw(context) - y) / self._tau)
@@ -170,6 +199,10 @@ class ForceSensor(LeafSystem):
     def _calc_filtered(self, context, output: BasicVector) -> None:
         y = context.get_continuous_state_vector().CopyToVector()
         output.SetFromVector(deadband(y, self._width))
+
+    def _calc_held(self, context, output: BasicVector) -> None:
+        output.SetFromVector(deadband(context.get_discrete_state_vector().value(),
+                                      self._width))
 
     def _calc_direct(self, context, output: BasicVector) -> None:
         output.SetFromVector(deadband(self._raw(context), self._width))

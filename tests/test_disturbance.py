@@ -1,0 +1,46 @@
+"""Disturbance source f_dis of (1) vs its closed form."""
+
+import numpy as np
+import pytest
+
+from drake_exo.config_io import ConfigError
+from drake_exo.disturbance import DisturbanceConfig, DisturbanceSource, disturbance_torque
+
+CONFIG = DisturbanceConfig(amplitude=[0.8, 0.3], frequency=0.7, phase=[0.2, -1.1],
+                           bias=[0.1, -0.05])
+
+
+@pytest.mark.parametrize("t", [0.0, 0.3, 1.0, 7.77, 19.5])
+def test_source_matches_closed_form(t):
+    system = DisturbanceSource(CONFIG)
+    context = system.CreateDefaultContext()
+    context.SetTime(t)
+    expected = [0.1 + 0.8 * np.sin(2 * np.pi * 0.7 * t + 0.2),
+                -0.05 + 0.3 * np.sin(2 * np.pi * 0.7 * t - 1.1)]
+    np.testing.assert_allclose(system.GetOutputPort("f_dis").Eval(context), expected,
+                               rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(disturbance_torque(t, CONFIG), expected, rtol=1e-14, atol=1e-15)
+
+
+def test_mean_over_a_period_is_the_bias():
+    t = np.linspace(0.0, 1.0 / 0.7, 20001)
+    f = np.array([disturbance_torque(ti, CONFIG) for ti in t])
+    np.testing.assert_allclose(np.trapezoid(f, t, axis=0) * 0.7, CONFIG.bias, atol=1e-9)
+
+
+def test_source_is_time_only():
+    system = DisturbanceSource(CONFIG)
+    assert system.num_input_ports() == 0
+    assert system.GetOutputPort("f_dis").size() == 2
+
+
+@pytest.mark.parametrize("field, value", [
+    ("frequency", 0.0), ("frequency", -1.0), ("amplitude", [1.0]),
+    ("phase", [0.0, 0.0, 0.0]), ("bias", [0.0, float("inf")]),
+])
+def test_bad_config_names_field(field, value):
+    config = DisturbanceConfig()
+    setattr(config, field, value)
+    with pytest.raises(ConfigError) as e:
+        config.validate("s.yaml")
+    assert e.value.field == f"disturbance.{field}" and e.value.source == "s.yaml"
