@@ -1,8 +1,18 @@
-"""Impedance model block of Fig. 2, (8): M(ẍ − ẍ_d) + D(ẋ − ẋ_d) + K(x − x_d) = F_h."""
+"""Impedance model block of Fig. 2, (8): M(ẍ_r − ẍ_d) + D(ẋ_r − ẋ_d) + K(x_r − x_d) = F_h.
+
+The compliant reference x_r is the state of a mass-spring-damper (diagonal M, D, K per task
+axis) driven by the measured human force and anchored to the (reshaped) desired trajectory.
+At rest under a constant push it sits at x_d + K⁻¹F_h.
+"""
 
 import dataclasses
 
-__all__ = ["ImpedanceConfig"]
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from drake_exo.config_io import ConfigError, check_positive
+
+__all__ = ["ImpedanceConfig", "ImpedanceModel"]
 
 
 @dataclasses.dataclass
@@ -13,3 +23,73 @@ class ImpedanceConfig:
     inertia: list[float] = dataclasses.field(default_factory=lambda: [2.0, 2.0])
     damping: list[float] = dataclasses.field(default_factory=lambda: [60.0, 60.0])
     stiffness: list[float] = dataclasses.field(default_factory=lambda: [400.0, 400.0])
+
+    def validate(self, source: str) -> None:
+        for name in ("inertia", "damping", "stiffness"):
+            value = getattr(self, name)
+            if len(value) != 2:
+                raise ConfigError(source, f"impedance.{name}",
+                                  f"needs 2 entries (x, z), got {value}")
+            check_positive(source, f"impedance.{name}", value)
+
+
+class ImpedanceModel(LeafSystem):
+    """x_d, ẋ_d, ẍ_d, F_h (2 each) → x_r, ẋ_r, ẍ_r (2 each), per (8).
+
+    Continuous state [x_r; ẋ_r] (4), starting at ``initial_position`` [m] and at rest.
+    x_r and ẋ_r are state outputs; ẍ_r has direct feedthrough from every input. With
+    ``enabled = False`` the model is bypassed: the outputs are x_d, ẋ_d, ẍ_d.
+    """
+
+    def __init__(self, config: ImpedanceConfig, initial_position: np.ndarray,
+                 source: str = "<impedance>"):
+        LeafSystem.__init__(self)
+        config.validate(source)
+        self._enabled = config.enabled
+        self._inv_m = 1.0 / np.asarray(config.inertia, dtype=float)
+        self._d = np.asarray(config.damping, dtype=float)
+        self._k = np.asarray(config.stiffness, dtype=float)
+        x0 = np.asarray(initial_position, dtype=float)
+        if x0.shape != (2,):
+            raise ValueError(f"initial_position must have 2 entries, got {initial_position}")
+        self.DeclareContinuousState(BasicVector(np.concatenate([x0, np.zeros(2)])), 2, 2, 0)
+        self._x_d = self.DeclareVectorInputPort("x_d", 2)
+        self._xdot_d = self.DeclareVectorInputPort("xdot_d", 2)
+        self._xddot_d = self.DeclareVectorInputPort("xddot_d", 2)
+        self._f_h = self.DeclareVectorInputPort("F_h", 2)
+        if self._enabled:
+            state = {self.xc_ticket()}
+            self.DeclareVectorOutputPort(
+                "x_r", 2, lambda c, o: o.SetFromVector(self._state(c)[:2]),
+                prerequisites_of_calc=state)
+            self.DeclareVectorOutputPort(
+                "xdot_r", 2, lambda c, o: o.SetFromVector(self._state(c)[2:]),
+                prerequisites_of_calc=state)
+            self.DeclareVectorOutputPort(
+                "xddot_r", 2, lambda c, o: o.SetFromVector(self._acceleration(c)),
+                prerequisites_of_calc={self.xc_ticket(), self.all_input_ports_ticket()})
+        else:
+            for name, port in (("x_r", self._x_d), ("xdot_r", self._xdot_d),
+                               ("xddot_r", self._xddot_d)):
+                self.DeclareVectorOutputPort(
+                    name, 2, lambda c, o, p=port: o.SetFromVector(p.Eval(c)),
+                    prerequisites_of_calc={port.ticket()})
+
+    @staticmethod
+    def _state(context) -> np.ndarray:
+        return context.get_continuous_state_vector().CopyToVector()
+
+    def _acceleration(self, context) -> np.ndarray:
+        """ẍ_r = ẍ_d + M⁻¹(F_h − D(ẋ_r − ẋ_d) − K(x_r − x_d)), from (8)."""
+        s = self._state(context)
+        return self._xddot_d.Eval(context) + self._inv_m * (
+            self._f_h.Eval(context) - self._d * (s[2:] - self._xdot_d.Eval(context))
+            - self._k * (s[:2] - self._x_d.Eval(context)))
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        if not self._enabled:
+            derivatives.get_mutable_vector().SetZero()
+            return
+        s = self._state(context)
+        derivatives.get_mutable_vector().SetFromVector(
+            np.concatenate([s[2:], self._acceleration(context)]))

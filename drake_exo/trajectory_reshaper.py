@@ -1,8 +1,44 @@
-"""Trajectory reshaper block of Fig. 2: QP (19)-(21) solved online by the LVI-PDNN (27)."""
+"""Trajectory reshaper block of Fig. 2: QP (19)-(21) solved online by the LVI-PDNN (27).
+
+State (in the Context):
+
+- continuous: v, 2 × (N + 4): per task axis [Φ (N waypoint deformations [m]); y (4 scaled
+  duals)], axis x first. The QP is scaled as documented in `drake_exo.reshaping_qp`.
+- abstract: a `ReshapingWindow` — the latched t_i, the segment x_d of the current desired
+  trajectory at the N waypoints, F̂_h = 1·f_h(t_i) (11), the PDNN's μ and bounds, the exact
+  optimum (KKT, or Clarabel when a bound is active) and earlier, frozen deformations.
+
+Events: every ``check_period`` an unrestricted update samples F_h. If ‖F_h‖ > force_threshold
+and no window is active (or one is, but was latched at least ``relatch_interval`` ago) it
+latches a window at the current time t_i: the live deformation (if any) is frozen into the
+base trajectory, the new segment is sampled from that base, and v is reset to 0 (zero
+deformation, zero duals), so the reference is continuous. The first check at or after t_f
+ends the window; from then on v̇ = 0 (the network is idle and costs an explicit integrator
+nothing). Windows that would end after ``duration`` follow ``past_end_policy``.
+
+Output: x_d = base + Φ(t) on [t_i, t_f], where base = x_d* + frozen deformations and Φ(t) is
+the degree N−1 Bezier curve whose control points are the PDNN's primal waypoints, clipped to
+the bounds (so by the convex-hull property the curve respects (21)) and with the four pinned
+points of (15) set to their value 0, so Φ and Φ̇ vanish at t_i and t_f. ẋ_d, ẍ_d are the time
+derivatives of that curve at fixed control points (the planned motion; the network's own rate
+of change is not included). All outputs depend on time and state only, never on F_h.
+"""
 
 import dataclasses
 
-__all__ = ["ReshapingConfig"]
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
+
+from drake_exo.config_io import ConfigError, check_nonnegative, check_positive
+from drake_exo.desired_trajectory import DesiredTrajectory
+from drake_exo.reshaping_qp import BezierBasis, QpSolver, ScaledReshapingQp, lvi_residual
+
+__all__ = ["PAST_END_POLICIES", "ReshapingConfig", "ReshapingWindow", "TrajectoryReshaper"]
+
+#: What to do with a window that would end after the run's duration.
+PAST_END_POLICIES = ("skip", "run_past")
+_EPS = 1e-9
 
 
 @dataclasses.dataclass
@@ -11,9 +47,267 @@ class ReshapingConfig:
 
     #: False passes x_d* through unchanged (the "reshaping off" comparison).
     enabled: bool = True
-    #: N, waypoints per window (11 in the paper).
+    #: N, waypoints per window (11 in the paper); at least 5 so one waypoint is free of (15).
     num_waypoints: int = 11
     #: δ, waypoint spacing [s]; the window lasts Δt = (N − 1) δ.
     delta: float = 0.1
     #: ‖F_h‖ above which an interaction latches a window [N].
     force_threshold: float = 2.0
+    #: α of (10), deformation compliance [m/N]: with N = 11 the largest waypoint deformation
+    #: is 20 α f_h, so the default turns a 10 N push into 3.0 cm (2.3 cm on the Bezier).
+    alpha: float = 1.5e-4
+    #: PDNN settling time [s]: primal relative error below 2 % for good (sets λ of (27)).
+    settling_time: float = 0.4
+    #: ξ⁻, ξ⁺ of (21): task-space box [m] (x, z) the reshaped waypoints must stay in.
+    lower_bound: list[float] = dataclasses.field(default_factory=lambda: [0.10, -0.50])
+    upper_bound: list[float] = dataclasses.field(default_factory=lambda: [0.50, -0.10])
+    #: Period at which F_h is sampled for latching [s]; t_i lies on this grid.
+    check_period: float = 0.01
+    #: While the push lasts, a new window is latched at most this often [s] (composing with
+    #: the previous one); a value >= Δt re-latches only after the window ends.
+    relatch_interval: float = 0.5
+    #: A window ending after the run: "skip" does not latch it, "run_past" latches it anyway
+    #: (the reference stays defined past the end).
+    past_end_policy: str = "skip"
+
+    @property
+    def window(self) -> float:
+        """Δt = (N − 1) δ [s]."""
+        return (self.num_waypoints - 1) * self.delta
+
+    def validate(self, source: str) -> None:
+        if not self.num_waypoints >= 5:
+            raise ConfigError(source, "reshaping.num_waypoints",
+                              f"must be >= 5 (B of (15) pins 4 waypoints), "
+                              f"got {self.num_waypoints}")
+        check_positive(source, "reshaping.delta", self.delta)
+        check_nonnegative(source, "reshaping.force_threshold", self.force_threshold)
+        check_positive(source, "reshaping.alpha", self.alpha)
+        check_positive(source, "reshaping.settling_time", self.settling_time)
+        check_positive(source, "reshaping.check_period", self.check_period)
+        check_positive(source, "reshaping.relatch_interval", self.relatch_interval)
+        for name in ("lower_bound", "upper_bound"):
+            if len(getattr(self, name)) != 2:
+                raise ConfigError(source, f"reshaping.{name}",
+                                  f"needs 2 entries (x, z), got {getattr(self, name)}")
+        for axis, (lo, hi) in enumerate(zip(self.lower_bound, self.upper_bound, strict=True)):
+            if not lo <= hi:
+                raise ConfigError(source, "reshaping.lower_bound",
+                                  f"ξ⁻ must not exceed ξ⁺ (upper_bound), axis {axis}: "
+                                  f"{lo} > {hi}")
+        if self.past_end_policy not in PAST_END_POLICIES:
+            raise ConfigError(source, "reshaping.past_end_policy",
+                              f"must state what to do with a window running past the end "
+                              f"of the run: one of {PAST_END_POLICIES}, "
+                              f"got {self.past_end_policy!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class ReshapingWindow:
+    """A latched window (abstract state). Arrays are per axis: shape (2, N) or (2, N + 4)."""
+
+    active: bool = False
+    t_i: float = -np.inf
+    t_f: float = -np.inf
+    #: Times of the N waypoints [s].
+    times: np.ndarray | None = None
+    #: The segment x_d of the current desired trajectory at the waypoints [m].
+    x_d: np.ndarray | None = None
+    #: f_h(t_i) [N]; F̂_h = 1·f_h (11).
+    f_h: np.ndarray | None = None
+    mu: np.ndarray | None = None
+    lower: np.ndarray | None = None
+    upper: np.ndarray | None = None
+    #: The exact optimum x̃_d* [m] and the PDNN's equilibrium v* (scaled).
+    x_opt: np.ndarray | None = None
+    v_opt: np.ndarray | None = None
+    #: 1/‖x̃* − x_d‖ over both axes [1/m] (0 if the optimum is no deformation).
+    gap_scale: float = 0.0
+    #: Earlier windows' deformations, frozen at a re-latch: (t0, t1, control points (2, N)).
+    frozen: tuple = ()
+
+
+class TrajectoryReshaper(LeafSystem):
+    """F_h → reshaped x_d, ẋ_d, ẍ_d (2 each), PDNN residual (1), gap to the optimum (1)."""
+
+    def __init__(self, config: ReshapingConfig, desired: DesiredTrajectory, duration: float,
+                 source: str = "<reshaping>"):
+        LeafSystem.__init__(self)
+        config.validate(source)
+        check_positive(source, "duration", duration)
+        if config.past_end_policy == "skip" and config.window > duration:
+            raise ConfigError(source, "reshaping.delta",
+                              f"the window Δt = (N − 1) δ = {config.window} s is longer than "
+                              f"the run ({duration} s): with past_end_policy 'skip' no window "
+                              f"could ever be latched")
+        self._config, self._desired, self._duration = config, desired, duration
+        n_way = config.num_waypoints
+        self._qp = ScaledReshapingQp(n_way, config.alpha)
+        self._lam = self._qp.lambda_for(config.settling_time)
+        self._n = n_way + 4
+        self._Ht = self._qp.H.T.copy()
+        self._lam_I_plus_H = self._lam * (np.eye(self._n) + self._qp.H)
+        self._bezier = BezierBasis(n_way)
+        self._offsets = config.delta * np.arange(n_way)
+        self._lower = np.asarray(config.lower_bound, dtype=float)
+        self._upper = np.asarray(config.upper_bound, dtype=float)
+        self._clarabel = QpSolver(n_way, config.alpha, "clarabel")
+
+        self.DeclareContinuousState(2 * self._n)
+        self._window_index = self.DeclareAbstractState(AbstractValue.Make(ReshapingWindow()))
+        self.DeclareVectorInputPort("F_h", 2)
+        if config.enabled:
+            self.DeclarePeriodicUnrestrictedUpdateEvent(config.check_period, 0.0, self._latch)
+        depends = {self.time_ticket(), self.xc_ticket(),
+                   self.abstract_state_ticket(self._window_index)}
+        self._reference = self.DeclareCacheEntry(
+            "reference (x_d, ẋ_d, ẍ_d)",
+            ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros((3, 2))),
+                          calc=self._calc_reference),
+            depends)
+        ref = {self._reference.ticket()}
+        for k, name in enumerate(("x_d", "xdot_d", "xddot_d")):
+            self.DeclareVectorOutputPort(
+                name, 2, lambda context, out, k=k: out.SetFromVector(
+                    self._reference.Eval(context)[k]),
+                prerequisites_of_calc=ref)
+        self.DeclareVectorOutputPort("residual", 1, self._calc_residual,
+                                     prerequisites_of_calc=depends)
+        self.DeclareVectorOutputPort("gap", 1, self._calc_gap,
+                                     prerequisites_of_calc=depends)
+
+    # --- Public helpers -------------------------------------------------------------------
+
+    @property
+    def lam(self) -> float:
+        """λ of (27) [1/s], from ``settling_time`` and the scaling."""
+        return self._lam
+
+    @property
+    def qp(self) -> ScaledReshapingQp:
+        return self._qp
+
+    def latched_window(self, context) -> ReshapingWindow:
+        """The window in ``context`` (with its exact optimum ``x_opt``), for verification."""
+        return context.get_abstract_state(self._window_index).get_value()
+
+    def pdnn_state(self, context) -> np.ndarray:
+        """v, shape (2, N + 4)."""
+        return context.get_continuous_state_vector().CopyToVector().reshape(2, self._n)
+
+    def pdnn_primal(self, context) -> np.ndarray:
+        """x̃_d(t) = x_d + Φ(t) [m] of the live window, shape (2, N)."""
+        window = self.latched_window(context)
+        return window.x_d + self.pdnn_state(context)[:, :self._config.num_waypoints]
+
+    # --- Dynamics ---------------------------------------------------------------------------
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        window = context.get_abstract_state(self._window_index).get_value()
+        if not window.active:
+            derivatives.get_mutable_vector().SetZero()
+            return
+        v = context.get_continuous_state_vector().CopyToVector().reshape(2, self._n)
+        # (27) for both axes as rows: (I + Hᵀ)e is row e(I + H).
+        e = np.minimum(np.maximum(v - (v @ self._Ht + window.mu), window.lower),
+                       window.upper) - v
+        derivatives.get_mutable_vector().SetFromVector((e @ self._lam_I_plus_H).ravel())
+
+    # --- Events -----------------------------------------------------------------------------
+
+    def _deformation_points(self, v: np.ndarray, window: ReshapingWindow) -> np.ndarray:
+        """Bezier control points of Φ: the primal clipped to (21), pinned points of (15) = 0."""
+        n = self._config.num_waypoints
+        points = np.minimum(np.maximum(v[:, :n], window.lower[:, :n]), window.upper[:, :n])
+        points[:, self._qp.pinned] = 0.0
+        return points
+
+    def _base(self, t: float, frozen: tuple) -> np.ndarray:
+        """x_d* plus frozen deformations: rows value, d/dt, d²/dt², shape (3, 2)."""
+        out = np.array(self._desired(t))
+        for t0, t1, points in frozen:
+            if t0 <= t <= t1:
+                out += self._bezier.evaluate(points, t0, t1 - t0, t)
+        return out
+
+    def _latch(self, context, state):
+        cfg = self._config
+        t = context.get_time()
+        window = context.get_abstract_state(self._window_index).get_value()
+        ended = window.active and t >= window.t_f - _EPS
+        force = self.get_input_port(0).Eval(context)
+        pushing = float(np.linalg.norm(force)) > cfg.force_threshold
+        may_latch = not window.active or ended or t - window.t_i >= cfg.relatch_interval - _EPS
+        fits = cfg.past_end_policy == "run_past" or t + cfg.window <= self._duration + _EPS
+        if pushing and may_latch and fits:
+            state.get_mutable_abstract_state(self._window_index).set_value(
+                self._new_window(t, force, window, self.pdnn_state(context)))
+            state.get_mutable_continuous_state().SetFromVector(np.zeros(2 * self._n))
+            return EventStatus.Succeeded()
+        if ended:
+            state.get_mutable_abstract_state(self._window_index).set_value(
+                dataclasses.replace(window, active=False))
+            return EventStatus.Succeeded()
+        return EventStatus.DidNothing()
+
+    def _new_window(self, t: float, force: np.ndarray, old: ReshapingWindow,
+                    v_old: np.ndarray) -> ReshapingWindow:
+        cfg, qp, n = self._config, self._qp, self._config.num_waypoints
+        frozen = tuple(piece for piece in old.frozen if piece[1] > t)
+        if old.active and t < old.t_f:
+            frozen += ((old.t_i, old.t_f, self._deformation_points(v_old, old)),)
+        times = t + self._offsets
+        x_d = np.array([self._base(tk, frozen)[0] for tk in times]).T
+        mu = np.empty((2, self._n))
+        lower = np.empty((2, self._n))
+        upper = np.empty((2, self._n))
+        x_opt = np.empty((2, n))
+        v_opt = np.empty((2, self._n))
+        for axis in range(2):
+            mu[axis] = qp.mu(force[axis])
+            lower[axis], upper[axis] = qp.bounds(x_d[axis], self._lower[axis],
+                                                 self._upper[axis])
+            v_star = qp.kkt_solve(mu[axis])
+            phi = v_star[:n]
+            if np.any(phi < lower[axis, :n] - _EPS) or np.any(phi > upper[axis, :n] + _EPS):
+                self._clarabel.update(x_d[axis], force[axis], x_d[axis] + lower[axis, :n],
+                                      x_d[axis] + upper[axis, :n])
+                phi = self._clarabel.solve() - x_d[axis]
+                v_star = np.concatenate([phi, qp.dual_from_primal(phi, mu[axis])])
+            x_opt[axis], v_opt[axis] = x_d[axis] + phi, v_star
+        size = float(np.linalg.norm(x_opt - x_d))
+        return ReshapingWindow(
+            active=True, t_i=t, t_f=t + cfg.window, times=times, x_d=x_d,
+            f_h=np.array(force, dtype=float), mu=mu, lower=lower, upper=upper, x_opt=x_opt,
+            v_opt=v_opt, gap_scale=1.0 / size if size > 0 else 0.0, frozen=frozen)
+
+    # --- Outputs ----------------------------------------------------------------------------
+
+    def _calc_reference(self, context, value):
+        t = context.get_time()
+        window = context.get_abstract_state(self._window_index).get_value()
+        out = self._base(t, window.frozen)
+        if window.active and window.t_i <= t <= window.t_f:
+            v = context.get_continuous_state_vector().CopyToVector().reshape(2, self._n)
+            out += self._bezier.evaluate(self._deformation_points(v, window), window.t_i,
+                                         window.t_f - window.t_i, t)
+        value.set_value(out)
+
+    def _calc_residual(self, context, output: BasicVector):
+        window = context.get_abstract_state(self._window_index).get_value()
+        if not window.active:
+            output.SetAtIndex(0, 0.0)
+            return
+        v = self.pdnn_state(context)
+        output.SetAtIndex(0, float(np.hypot(*(
+            lvi_residual(v[a], self._qp.H, window.mu[a], window.lower[a], window.upper[a])
+            for a in range(2)))))
+
+    def _calc_gap(self, context, output: BasicVector):
+        window = context.get_abstract_state(self._window_index).get_value()
+        if not window.active:
+            output.SetAtIndex(0, 0.0)
+            return
+        n = self._config.num_waypoints
+        phi_err = self.pdnn_state(context)[:, :n] - (window.x_opt - window.x_d)
+        output.SetAtIndex(0, float(np.linalg.norm(phi_err)) * window.gap_scale)
