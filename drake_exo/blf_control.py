@@ -1,0 +1,195 @@
+"""The BLF adaptive neural-network control law of Sec. IV, as plain numpy functions.
+
+Notation follows the paper: z1 = q − q_r* (30), z2 = q̇ − α1 (31), the barrier k_d on ‖z1‖,
+s = z1ᵀz1 / k_d² and u = (π/2)(1 − s), the argument of the trigonometric terms of (32)-(43).
+Diagonal gain matrices (K1, K2, Kr, K_d, Γ, θ) are passed as their diagonals, shape (n,).
+
+Network weights are stored one column per approximated entry:
+
+- Ŵ_D (l_D, n·n): column i·n + k holds the weights of entry (i, k) of M̂, so the i-th row of
+  M̂ = Ŵ_Diᵀ S_D with Ŵ_Di the (l_D, n) block of columns i·n .. i·n + n − 1 (49);
+- Ŵ_C (l_C, n·n) likewise for Ĉ (50); Ŵ_G (l_G, n) and Ŵ_d (l_d, n): column i for joint i
+  (51), (52).
+
+Each adaptive law then reads Ŵ̇_{·i} = −Γ_i(∂(z2ᵀ·)/∂Ŵ_{·i} + θ_i(Ŵ_{·i} − Ŵ_ref)), which is
+(45)-(48) with Ŵ_ref = 0; the gradient terms are those of (56)-(58), so V̇3 of (55) cancels
+them. A nonzero Ŵ_ref (leakage toward prior weights) keeps the proof of Theorem 4 with W*
+replaced by W* − Ŵ_ref in (64).
+
+Disturbance observer (44). As printed, (44) reads f̂̇ = ẑ − K_d x2; but the error dynamics
+(59) follow only if f̂ is the *algebraic* output f̂ = ẑ − K_d x2 of the observer state ẑ:
+then f̂̇ = −K_d f̂ + K_d(Ŵ_dᵀS_d − ẋ2), and with (52) and (29)
+f̃̇ = −K_d f̃ − K_d(I − M⁻¹) f_dis + K_d W̃_dᵀS_d − K_d ε_d − ḟ_dis, which is (59) with
+K_a = K_d(I − M⁻¹) (up to the sign convention of ε_d). This module implements that
+consistent form: ẑ is the state, f̂ = ẑ − K_d q̇.
+"""
+
+import numpy as np
+
+__all__ = [
+    "BARRIER_CAP",
+    "BarrierError",
+    "a1_term",
+    "adapt_C",
+    "adapt_D",
+    "adapt_G",
+    "adapt_d",
+    "barrier_ratio",
+    "blf_derivative",
+    "blf_derivative_closed_loop",
+    "blf_value",
+    "check_initial_barrier",
+    "control_law",
+    "observer_derivative",
+    "observer_output",
+    "smooth_sign",
+    "virtual_control",
+    "virtual_control_derivative",
+]
+
+#: Largest s = ‖z1‖²/k_d² the trigonometric terms are evaluated at. Beyond the barrier
+#: (s >= 1) (32)-(43) are undefined; the LeafSystem's callbacks must stay finite for
+#: trial states an integrator may probe there, so they use min(s, BARRIER_CAP). An accepted
+#: state with s >= 1 is never clipped silently: the simulator monitor stops the run.
+BARRIER_CAP = 1.0 - 1e-9
+
+
+class BarrierError(RuntimeError):
+    """‖z1‖ reached the barrier k_d (Theorem 5 no longer applies)."""
+
+
+def barrier_ratio(z1: np.ndarray, k_d: float) -> float:
+    """‖z1‖ / k_d; the barrier holds while it is < 1."""
+    return float(np.sqrt(z1 @ z1)) / k_d
+
+
+def _u(z1: np.ndarray, k_d: float) -> float:
+    """u = (π/2)(1 − z1ᵀz1/k_d²), with s capped at BARRIER_CAP."""
+    s = min(float(z1 @ z1) / (k_d * k_d), BARRIER_CAP)
+    return 0.5 * np.pi * (1.0 - s)
+
+
+def blf_value(z1: np.ndarray, k_d: float) -> float:
+    """V1 = (k_d²/π) cot((π/2)(1 − z1ᵀz1/k_d²)) (32) [rad²]."""
+    return k_d * k_d / np.pi / np.tan(_u(z1, k_d))
+
+
+def blf_derivative(z1: np.ndarray, z1dot: np.ndarray, k_d: float) -> float:
+    """V̇1 = csc²((π/2)(1 − z1ᵀz1/k_d²)) z1ᵀż1 (33) [rad²/s]."""
+    return float(z1 @ z1dot) / np.sin(_u(z1, k_d)) ** 2
+
+
+def blf_derivative_closed_loop(z1: np.ndarray, z2: np.ndarray, k_d: float,
+                               K1: np.ndarray) -> float:
+    """V̇1 = −z1ᵀK1z1 + csc²(u) z1ᵀz2 (37), valid when α1 is (35)."""
+    return float(-(z1 * K1) @ z1 + (z1 @ z2) / np.sin(_u(z1, k_d)) ** 2)
+
+
+def a1_term(z1: np.ndarray, k_d: float, K1: np.ndarray) -> np.ndarray:
+    """A1 = sin²((π/2)(1 − z1ᵀz1/k_d²)) K1 z1 (36) [rad/s]."""
+    return np.sin(_u(z1, k_d)) ** 2 * K1 * z1
+
+
+def virtual_control(qdot_r: np.ndarray, z1: np.ndarray, k_d: float,
+                    K1: np.ndarray) -> np.ndarray:
+    """α1 = q̇_r* − A1 (35) [rad/s]."""
+    return qdot_r - a1_term(z1, k_d, K1)
+
+
+def virtual_control_derivative(qddot_r: np.ndarray, z1: np.ndarray, z1dot: np.ndarray,
+                               k_d: float, K1: np.ndarray) -> np.ndarray:
+    """α̇1 = q̈_r* − Ȧ1 [rad/s²], from (35)-(36) with the measured ż1 = q̇ − q̇_r*.
+
+    Ȧ1 = sin²(u) K1 ż1 + 2 sin(u) cos(u) u̇ K1 z1 with u̇ = −π z1ᵀż1 / k_d²; no q̈ is needed.
+    """
+    u = _u(z1, k_d)
+    su, cu = np.sin(u), np.cos(u)
+    udot = -np.pi * float(z1 @ z1dot) / (k_d * k_d)
+    return qddot_r - K1 * (su * su * z1dot + 2.0 * su * cu * udot * z1)
+
+
+def smooth_sign(z2: np.ndarray, width: float) -> np.ndarray:
+    """sgn(z2) of (43): tanh(z2/width) if width > 0, the exact sign if width == 0."""
+    return np.tanh(z2 / width) if width > 0 else np.sign(z2)
+
+
+def control_law(z1: np.ndarray, z2: np.ndarray, k_d: float, K2: np.ndarray, Kr: np.ndarray,
+                M_hat: np.ndarray, C_hat: np.ndarray, G_hat: np.ndarray,
+                alpha1: np.ndarray, alpha1dot: np.ndarray, f_hat: np.ndarray,
+                tau_e: np.ndarray, sign_width: float) -> np.ndarray:
+    """τ of (43) [N·m].
+
+    τ = −csc²(u) z1 − K2 z2 + M̂ α̇1 + Ĉ α1 + Ĝ − Kr sgn(z2) + f̂ − τ_e, where
+    M̂ = Ŵ_DᵀS_D, Ĉ = Ŵ_CᵀS_C (n × n) and Ĝ = Ŵ_GᵀS_G (n,) are the network outputs.
+    """
+    csc2 = 1.0 / np.sin(_u(z1, k_d)) ** 2
+    return (-csc2 * z1 - K2 * z2 + M_hat @ alpha1dot + C_hat @ alpha1 + G_hat
+            - Kr * smooth_sign(z2, sign_width) + f_hat - tau_e)
+
+
+def observer_output(z_hat: np.ndarray, qdot: np.ndarray, K_d: np.ndarray) -> np.ndarray:
+    """f̂ = ẑ − K_d x2, the observer's estimate (44) in its consistent (algebraic) form."""
+    return z_hat - K_d * qdot
+
+
+def observer_derivative(z_hat: np.ndarray, qdot: np.ndarray, Wd_S: np.ndarray,
+                        K_d: np.ndarray) -> np.ndarray:
+    """ẑ̇ = −K_d ẑ + K_d(Ŵ_dᵀS_d + K_d x2) (44); ``Wd_S`` is Ŵ_dᵀS_d(Z_d), shape (n,)."""
+    return K_d * (Wd_S + K_d * qdot - z_hat)
+
+
+def _law(S: np.ndarray, v: np.ndarray, W: np.ndarray, Gamma: np.ndarray, theta: np.ndarray,
+         W_ref: np.ndarray | None) -> np.ndarray:
+    """−Γ(S vᵀ + θ(W − W_ref)), column j of W scaled by Γ_j, θ_j (one pass over W)."""
+    out = (W if W_ref is None else W - W_ref) * (-Gamma * theta)
+    out -= S[:, None] * (Gamma * v)[None, :]
+    return out
+
+
+def adapt_D(S_D: np.ndarray, alpha1dot: np.ndarray, z2: np.ndarray, W_D: np.ndarray,
+            Gamma: np.ndarray, theta: np.ndarray, W_ref: np.ndarray | None = None
+            ) -> np.ndarray:
+    """Ŵ̇_Di = −Γ_Di(S_D α̇1ᵀ z2i + θ_Di Ŵ_Di) (45), for all i at once; shape of W_D.
+
+    ``Gamma`` and ``theta`` are per joint (n,) or already repeated per column (n·n,).
+    """
+    n = z2.size
+    if Gamma.size != W_D.shape[1]:
+        Gamma, theta = np.repeat(Gamma, n), np.repeat(theta, n)
+    return _law(S_D, (z2[:, None] * alpha1dot[None, :]).ravel(), W_D, Gamma, theta, W_ref)
+
+
+def adapt_C(S_C: np.ndarray, alpha1: np.ndarray, z2: np.ndarray, W_C: np.ndarray,
+            Gamma: np.ndarray, theta: np.ndarray, W_ref: np.ndarray | None = None
+            ) -> np.ndarray:
+    """Ŵ̇_Ci = −Γ_Ci(S_C α1ᵀ z2i + θ_Ci Ŵ_Ci) (46)."""
+    return adapt_D(S_C, alpha1, z2, W_C, Gamma, theta, W_ref)
+
+
+def adapt_G(S_G: np.ndarray, z2: np.ndarray, W_G: np.ndarray, Gamma: np.ndarray,
+            theta: np.ndarray, W_ref: np.ndarray | None = None) -> np.ndarray:
+    """Ŵ̇_Gi = −Γ_Gi(S_G z2i + θ_Gi Ŵ_Gi) (47)."""
+    return _law(S_G, z2, W_G, Gamma, theta, W_ref)
+
+
+def adapt_d(S_d: np.ndarray, f_tilde: np.ndarray, W_d: np.ndarray, K_d: np.ndarray,
+            Gamma: np.ndarray, theta: np.ndarray, W_ref: np.ndarray | None = None
+            ) -> np.ndarray:
+    """Ŵ̇_dk = −Γ_dk(K_d S_d f̃_k + θ_dk Ŵ_dk) (48); ``f_tilde`` is f̃ = f̂ − f_dis or its
+    measurable surrogate."""
+    return _law(S_d, K_d * f_tilde, W_d, Gamma, theta, W_ref)
+
+
+def check_initial_barrier(q0: np.ndarray, q_r0: np.ndarray, k_d: float) -> float:
+    """Theorem 5's premise: z1(0) = q(0) − q_r*(0) inside the barrier, ‖z1(0)‖ < k_d.
+
+    Returns ‖z1(0)‖ / k_d. Raises BarrierError naming z1(0) and the ratio otherwise.
+    """
+    z1 = np.asarray(q0, dtype=float) - np.asarray(q_r0, dtype=float)
+    ratio = barrier_ratio(z1, k_d)
+    if not ratio < 1.0:
+        raise BarrierError(
+            f"initial tracking error z1(0) = {np.array2string(z1, precision=4)} rad is "
+            f"outside the barrier: ‖z1(0)‖/k_d = {ratio:.4f} >= 1 (k_d = {k_d}); Theorem 5 "
+            f"needs ‖z1(0)‖ < k_d")
+    return ratio

@@ -1,0 +1,118 @@
+"""Gaussian radial basis function networks (2)-(4) on a lattice of centres.
+
+A network approximates f(Z) ≈ Wᵀ S(Z) (2) with Gaussian nodes (3)
+
+    S_j(Z) = exp(−‖Z − σ_j‖² / η_j²).
+
+The inputs of the controller's networks have different units (rad, rad/s, rad/s², N·m), so
+(3) is applied to the *scaled* input Z̄ = (Z − m) / h, where m is the middle and h the half
+width of each input's range: Z̄ ∈ [−1, 1] on the range. The centres form a lattice with
+``centres_per_dim`` values per input dimension (2 by default, at Z̄ = ±c), all nodes share
+one width η (in scaled units). In physical units this is (3) with a diagonal metric.
+
+On such a lattice each node is a product over dimensions,
+S_j = Π_k exp(−(Z̄_k − σ_jk)² / η²), so S is computed from g per-dimension terms and one
+(l × g) matrix product instead of l distances; and ‖S‖ (a Kronecker product of the
+per-dimension vectors) factorizes, which gives the bound ζ of (4) exactly.
+"""
+
+import itertools
+
+import numpy as np
+
+__all__ = ["RBFLattice", "gaussian_rbf"]
+
+
+def gaussian_rbf(Z: np.ndarray, centres: np.ndarray, widths: np.ndarray | float) -> np.ndarray:
+    """S(Z) of (3): ``centres`` (l, g), ``widths`` η_j (l,) or a scalar; returns (l,)."""
+    d = centres - np.asarray(Z, dtype=float)
+    return np.exp(-np.einsum("ij,ij->i", d, d) / np.asarray(widths, dtype=float) ** 2)
+
+
+class RBFLattice:
+    """A lattice of Gaussian nodes over the box ``lower <= Z <= upper``.
+
+    Args:
+        lower, upper: the range of each input dimension (g,), in the input's units.
+        centres_per_dim: lattice points per dimension, placed symmetrically at
+            Z̄ ∈ {−c, ..., c} (for 2: Z̄ = ±c); l = centres_per_dim ** g nodes.
+        centre_fraction: c, the outermost centre as a fraction of the half range.
+        width: η of (3) in scaled units (1 = the half range).
+
+    Node j corresponds to the lattice index tuple ``itertools.product(range(p), repeat=g)``
+    (the last input dimension varies fastest).
+    """
+
+    def __init__(self, lower, upper, centres_per_dim: int = 2, centre_fraction: float = 0.5,
+                 width: float = 1.0):
+        self.lower = np.asarray(lower, dtype=float)
+        self.upper = np.asarray(upper, dtype=float)
+        if self.lower.shape != self.upper.shape or self.lower.ndim != 1:
+            raise ValueError("lower and upper must be 1-D arrays of one size")
+        if not np.all(self.upper > self.lower):
+            raise ValueError(f"every range needs upper > lower, got {lower} .. {upper}")
+        if centres_per_dim < 1 or not centre_fraction >= 0 or not width > 0:
+            raise ValueError("need centres_per_dim >= 1, centre_fraction >= 0, width > 0")
+        self.dim = self.lower.size
+        self.mid = 0.5 * (self.upper + self.lower)
+        self.half = 0.5 * (self.upper - self.lower)
+        self.eta = float(width)
+        p = centres_per_dim
+        #: Lattice values per dimension, in scaled units, shape (p,).
+        self.levels = (np.linspace(-centre_fraction, centre_fraction, p) if p > 1
+                       else np.zeros(1))
+        #: Lattice index of each node per dimension, shape (l, g).
+        self.index = np.array(list(itertools.product(range(p), repeat=self.dim)), dtype=int)
+        self.size = self.index.shape[0]
+        #: Centres σ_j in scaled units (l, g) and in the input's units.
+        self.scaled_centres = self.levels[self.index]
+        self.centres = self.mid + self.half * self.scaled_centres
+        # One-hot selection (l, g·p): node j picks level index[j, k] in dimension k.
+        self._select = np.zeros((self.size, self.dim * p))
+        rows = np.repeat(np.arange(self.size), self.dim)
+        cols = (np.arange(self.dim) * p + self.index).ravel()
+        self._select[rows, cols] = 1.0
+        self._inv_half = 1.0 / self.half
+        self._inv_eta2 = 1.0 / self.eta**2
+
+    def scale(self, Z: np.ndarray) -> np.ndarray:
+        """Z̄ = (Z − m) / h."""
+        return (np.asarray(Z, dtype=float) - self.mid) * self._inv_half
+
+    def features(self, Z: np.ndarray) -> np.ndarray:
+        """S(Z) of (3), shape (l,), by the product form (g·p exponents, one matrix product)."""
+        u = (Z - self.mid) * self._inv_half
+        d = u[:, None] - self.levels[None, :]
+        return np.exp(-(self._select @ (d * d).ravel()) * self._inv_eta2)
+
+    def features_direct(self, Z: np.ndarray) -> np.ndarray:
+        """S(Z) of (3) node by node, ‖Z̄ − σ_j‖² summed per node (reference for tests)."""
+        return gaussian_rbf(self.scale(Z), self.scaled_centres, self.eta)
+
+    def bound(self) -> float:
+        """ζ of (4): the supremum of ‖S(Z)‖ over all Z.
+
+        ‖S‖² = Π_k Σ_m exp(−2(Z̄_k − c_m)² / η²) (S is a Kronecker product of the per-dimension
+        vectors), so ζ = (max_u Σ_m exp(−2(u − c_m)²/η²)) ** (g/2). The one-dimensional maximum
+        lies between the outer levels; it is found on a fine grid and refined by bisection on
+        the derivative's sign.
+        """
+        def f(u):
+            d = np.asarray(u)[..., None] - self.levels
+            return np.exp(-2.0 * d * d * self._inv_eta2).sum(axis=-1)
+
+        def df(u):
+            d = u - self.levels
+            return float(np.sum(-4.0 * d * self._inv_eta2 * np.exp(-2.0 * d * d * self._inv_eta2)))
+
+        lo, hi = self.levels[0] - self.eta, self.levels[-1] + self.eta
+        grid = np.linspace(lo, hi, 4001)
+        k = int(np.argmax(f(grid)))
+        a, b = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+        best = float(f(grid[k]))
+        if df(a) > 0 > df(b):
+            for _ in range(60):
+                m = 0.5 * (a + b)
+                a, b = (m, b) if df(m) > 0 else (a, m)
+            best = max(best, float(f(0.5 * (a + b))))
+        return best ** (0.5 * self.dim)
