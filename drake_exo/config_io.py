@@ -8,6 +8,7 @@ against the schema so that an unknown key or a wrong type is reported with its d
 from __future__ import annotations
 
 import dataclasses
+import types
 import typing
 from pathlib import Path
 
@@ -64,7 +65,7 @@ def _check(schema, data, path: str, source: str) -> None:
         for key, value in data.items():
             _check(item, value, f"{path}.{key}", source)
         return
-    if origin is typing.Union:
+    if origin is typing.Union or origin is types.UnionType:
         options = [a for a in typing.get_args(schema) if a is not type(None)]
         if data is None:
             return

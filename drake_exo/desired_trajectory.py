@@ -9,6 +9,7 @@ at ``start`` and settles into a periodic motion. Derivatives are analytic.
 """
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -53,7 +54,8 @@ def _quintic_ramp(t: float, T: float) -> tuple[float, float, float]:
 
 
 class DesiredTrajectory:
-    """x_d*(t), ẋ_d*(t), ẍ_d*(t) for one configuration."""
+    """x_d*(t), ẋ_d*(t), ẍ_d*(t) for one configuration (scalar math: it is called at every
+    derivative evaluation of the diagram)."""
 
     def __init__(self, config: DesiredTrajectoryConfig):
         self.start = np.asarray(config.start, dtype=float)
@@ -61,18 +63,24 @@ class DesiredTrajectory:
         self.omega = 2.0 * np.pi / config.period
         self.phase = np.asarray(config.phase, dtype=float)
         self.ramp_time = config.ramp_time
+        self._axes = tuple((float(self.start[i]), float(self.amplitude[i]),
+                            float(self.phase[i]), math.sin(self.phase[i])) for i in range(2))
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(x_d*, ẋ_d*, ẍ_d*) at time t [s]."""
         w = self.omega
-        arg = w * t + self.phase
-        osc = self.amplitude * (np.sin(arg) - np.sin(self.phase))
-        dosc = self.amplitude * w * np.cos(arg)
-        ddosc = -self.amplitude * w * w * np.sin(arg)
         s, ds, dds = _quintic_ramp(t, self.ramp_time)
-        return (self.start + s * osc,
-                s * dosc + ds * osc,
-                s * ddosc + 2.0 * ds * dosc + dds * osc)
+        values = np.empty((3, 2))
+        for i, (start, amplitude, phase, sin_phase) in enumerate(self._axes):
+            arg = w * t + phase
+            sin_arg, cos_arg = math.sin(arg), math.cos(arg)
+            osc = amplitude * (sin_arg - sin_phase)
+            dosc = amplitude * w * cos_arg
+            ddosc = -amplitude * w * w * sin_arg
+            values[0, i] = start + s * osc
+            values[1, i] = s * dosc + ds * osc
+            values[2, i] = s * ddosc + 2.0 * ds * dosc + dds * osc
+        return values[0], values[1], values[2]
 
     def sample(self, times: np.ndarray) -> np.ndarray:
         """x_d* at each of ``times``, shape (len(times), 2)."""

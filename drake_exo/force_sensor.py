@@ -63,7 +63,7 @@ class ForceSensorConfig:
     #: with a = exp(−T_s / τ) (the zero-order-hold pole; a = 0 without a filter), and
     #: F_measured = deadband(y_k) is held on [t_k, t_k + T_s). Noise driving a continuous 20 Hz
     #: filter makes error-controlled integrators take ~5 steps per sample; sampled costs one.
-    sampled: bool = False
+    sampled: bool = True
 
     def validate(self, source: str, prefix: str = "human_force.sensor") -> None:
         for name in ("noise_std", "bias"):

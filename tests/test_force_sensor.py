@@ -27,7 +27,7 @@ def run(config, f_true, seed=0, t_end=1.0, period=None):
 
 
 def quiet(**kwargs):
-    config = ForceSensorConfig(noise_std=[0.0, 0.0], deadband=0.0)
+    config = ForceSensorConfig(noise_std=[0.0, 0.0], deadband=0.0, sampled=False)
     for key, value in kwargs.items():
         setattr(config, key, value)
     return config
@@ -93,7 +93,9 @@ def test_noise_is_independent_of_the_logging_schedule():
 
 def test_feedthrough_only_without_filter():
     assert not ForceSensor(ForceSensorConfig(cutoff_frequency=20.0)).HasAnyDirectFeedthrough()
-    assert ForceSensor(ForceSensorConfig(cutoff_frequency=0.0)).HasDirectFeedthrough(0, 0)
+    assert ForceSensor(ForceSensorConfig(cutoff_frequency=0.0, sampled=False)
+                       ).HasDirectFeedthrough(0, 0)
+    assert not ForceSensor(ForceSensorConfig(cutoff_frequency=0.0)).HasAnyDirectFeedthrough()
 
 
 @pytest.mark.parametrize("field, value", [
