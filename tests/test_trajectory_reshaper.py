@@ -1,0 +1,202 @@
+"""TrajectoryReshaper in Drake simulations: convergence (Theorem 3), sign, continuity, errors."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from drake_exo import reshaping_qp as rq
+from drake_exo.config_io import ConfigError
+from drake_exo.desired_trajectory import DesiredTrajectory, DesiredTrajectoryConfig
+from drake_exo.trajectory_reshaper import ReshapingConfig, TrajectoryReshaper
+
+DESIRED = DesiredTrajectory(DesiredTrajectoryConfig())
+
+
+def _build(config, force_times, force_values, duration=20.0, accuracy=1e-6):
+    """Reshaper fed by a zero-order-hold force profile, in a Simulator (runge_kutta3)."""
+    builder = DiagramBuilder()
+    reshaper = builder.AddNamedSystem("reshaper", TrajectoryReshaper(config, DESIRED, duration))
+    profile = PiecewisePolynomial.ZeroOrderHold(force_times, np.asarray(force_values).T)
+    source = builder.AddNamedSystem("force", TrajectorySource(profile))
+    builder.Connect(source.get_output_port(), reshaper.GetInputPort("F_h"))
+    simulator = Simulator(builder.Build())
+    ApplySimulatorConfig(SimulatorConfig(integration_scheme="runge_kutta3", accuracy=accuracy,
+                                         max_step_size=0.01), simulator)
+    simulator.Initialize()
+    return simulator, reshaper
+
+
+def _outputs(simulator, reshaper):
+    ctx = reshaper.GetMyContextFromRoot(simulator.get_context())
+    return {name: reshaper.GetOutputPort(name).Eval(ctx).copy()
+            for name in ("x_d", "xdot_d", "xddot_d", "residual", "gap")}
+
+
+def test_ports_and_no_direct_feedthrough():
+    reshaper = TrajectoryReshaper(ReshapingConfig(), DESIRED, 20.0)
+    assert reshaper.get_input_port(0).get_name() == "F_h"
+    sizes = {reshaper.get_output_port(i).get_name(): reshaper.get_output_port(i).size()
+             for i in range(reshaper.num_output_ports())}
+    assert sizes == {"x_d": 2, "xdot_d": 2, "xddot_d": 2, "residual": 1, "gap": 1}
+    assert not reshaper.HasAnyDirectFeedthrough()
+    assert reshaper.num_continuous_states() == 2 * (11 + 4)
+
+
+def test_zero_force_gives_the_desired_trajectory_exactly():
+    simulator, reshaper = _build(ReshapingConfig(), [0.0, 100.0], [[0.0, 0.0], [0.0, 0.0]])
+    for t in (0.0, 0.37, 1.5, 3.0):
+        simulator.AdvanceTo(t)
+        out = _outputs(simulator, reshaper)
+        for k, name in enumerate(("x_d", "xdot_d", "xddot_d")):
+            np.testing.assert_array_equal(out[name], DESIRED(t)[k])
+        assert out["gap"][0] == 0.0 and out["residual"][0] == 0.0
+
+
+def test_pdnn_converges_to_the_exact_optimum_and_lyapunov_never_grows():
+    """Theorem 3 on the simulated state: gap <= 2 % by 0.5 s, <= 1e-4 later, ‖v − v*‖ ↓."""
+    config = ReshapingConfig(delta=0.2, relatch_interval=100.0)  # one 2 s window
+    t_i = 0.3
+    simulator, reshaper = _build(config, [0.0, t_i, 100.0],
+                                 [[0.0, 0.0], [10.0, -6.0], [10.0, -6.0]])
+    samples = []
+
+    def monitor(root_context):
+        ctx = reshaper.GetMyContextFromRoot(root_context)
+        window = reshaper.latched_window(ctx)
+        if window.active:
+            v = reshaper.pdnn_state(ctx)
+            samples.append((root_context.get_time(), np.linalg.norm(v - window.v_opt)))
+
+    simulator.set_monitor(monitor)
+    simulator.AdvanceTo(t_i + 0.5)
+    ctx = reshaper.GetMyContextFromRoot(simulator.get_context())
+    window = reshaper.latched_window(ctx)
+    assert window.t_i == pytest.approx(t_i, abs=1e-9)
+    # The latched optimum against an independent solver on the same segment.
+    for axis in range(2):
+        solver = rq.QpSolver(config.num_waypoints, config.alpha, "osqp")
+        solver.update(window.x_d[axis], window.f_h[axis], config.lower_bound[axis],
+                      config.upper_bound[axis])
+        np.testing.assert_allclose(window.x_opt[axis], solver.solve(), atol=1e-6)
+    np.testing.assert_allclose(window.x_d, DESIRED.sample(window.times).T, atol=1e-15)
+    gap = _outputs(simulator, reshaper)["gap"][0]
+    direct = np.linalg.norm(reshaper.pdnn_primal(ctx) - window.x_opt) / np.linalg.norm(
+        window.x_opt - window.x_d)
+    assert gap == pytest.approx(direct, rel=1e-12)
+    assert gap <= 0.02
+    # The residual (25) at the warm start v = 0 is ‖P_Ω(−μ)‖ = ‖μ‖ (no bound active).
+    start_residual = np.linalg.norm(window.mu)
+    simulator.AdvanceTo(t_i + 1.9)
+    assert _outputs(simulator, reshaper)["gap"][0] <= 1e-4
+    # Limited by the integration error (~1e-7 in v at accuracy 1e-6), not by the network.
+    assert _outputs(simulator, reshaper)["residual"][0] <= 1e-2 * start_residual
+    times, lyapunov = np.array(samples).T
+    assert len(times) > 1000
+    # ‖v − v*‖ (Theorem 3) decreases at every step until it reaches the integration error
+    # floor; there it may grow by at most the local error the integrator allows (accuracy
+    # 1e-6, absolute for these states of magnitude < 1).
+    growth = np.diff(lyapunov)
+    assert np.max(growth) <= 2e-6
+    assert np.all(growth[lyapunov[:-1] > 1e-4] < 0.0)
+    assert lyapunov[-1] <= 1e-4 * lyapunov[0]
+
+
+def test_push_bends_the_window_toward_the_force_and_the_reference_is_continuous():
+    config = ReshapingConfig(relatch_interval=100.0)
+    t_on = 0.3
+    simulator, reshaper = _build(config, [0.0, t_on, t_on + 0.2, 100.0],
+                                 [[0.0, 0.0], [10.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
+    eps = 1e-7
+    simulator.AdvanceTo(t_on - eps)
+    before = _outputs(simulator, reshaper)
+    simulator.AdvanceTo(t_on + eps)
+    after = _outputs(simulator, reshaper)
+    window = reshaper.latched_window(reshaper.GetMyContextFromRoot(simulator.get_context()))
+    assert window.active and window.t_i == pytest.approx(t_on, abs=1e-9)
+    assert np.max(np.abs(after["x_d"] - before["x_d"])) <= 1e-6
+    assert np.max(np.abs(after["xdot_d"] - before["xdot_d"])) <= 1e-3
+    t_mid = t_on + 0.5 * config.window
+    simulator.AdvanceTo(t_mid)
+    deformation = _outputs(simulator, reshaper)["x_d"] - DESIRED(t_mid)[0]
+    assert deformation[0] > 0.01  # +x push, +x deformation (sign of (10)), ~2 cm
+    assert abs(deformation[1]) <= 1e-12  # no force along z, no deformation along z
+    t_f = window.t_f
+    simulator.AdvanceTo(t_f - eps)
+    before = _outputs(simulator, reshaper)
+    simulator.AdvanceTo(t_f + eps)
+    after = _outputs(simulator, reshaper)
+    assert np.max(np.abs(after["x_d"] - before["x_d"])) <= 1e-6
+    assert np.max(np.abs(after["xdot_d"] - before["xdot_d"])) <= 1e-3
+    for t in (t_f + 0.05, t_f + 0.5):
+        simulator.AdvanceTo(t)
+        np.testing.assert_allclose(_outputs(simulator, reshaper)["x_d"], DESIRED(t)[0],
+                                   rtol=0, atol=1e-9)
+    assert not reshaper.latched_window(
+        reshaper.GetMyContextFromRoot(simulator.get_context())).active
+
+
+def test_relatch_composes_with_the_current_reference():
+    config = ReshapingConfig(relatch_interval=0.5)
+    simulator, reshaper = _build(config, [0.0, 100.0], [[8.0, 4.0], [8.0, 4.0]])
+    eps = 1e-7
+    simulator.AdvanceTo(0.5 - eps)
+    ctx = reshaper.GetMyContextFromRoot(simulator.get_context())
+    before = _outputs(simulator, reshaper)
+    first = reshaper.latched_window(ctx)
+    # The reference the first window plans at the second window's waypoints.
+    planned = [reshaper._base(t, ()) + rq.BezierBasis(11).evaluate(
+        reshaper._deformation_points(reshaper.pdnn_state(ctx), first), first.t_i,
+        config.window, t) for t in 0.5 + 0.1 * np.arange(6)]
+    simulator.AdvanceTo(0.5 + eps)
+    after = _outputs(simulator, reshaper)
+    second = reshaper.latched_window(ctx)
+    assert second.t_i == pytest.approx(0.5, abs=1e-9) and len(second.frozen) == 1
+    np.testing.assert_allclose(second.x_d[:, :6].T, np.array([p[0] for p in planned]),
+                               atol=1e-12)
+    assert np.max(np.abs(after["x_d"] - before["x_d"])) <= 1e-6
+    assert np.max(np.abs(after["xdot_d"] - before["xdot_d"])) <= 1e-3
+
+
+def test_disabled_reshaper_passes_the_desired_trajectory():
+    config = ReshapingConfig(enabled=False)
+    simulator, reshaper = _build(config, [0.0, 100.0], [[20.0, 0.0], [20.0, 0.0]])
+    simulator.AdvanceTo(1.0)
+    np.testing.assert_array_equal(_outputs(simulator, reshaper)["x_d"], DESIRED(1.0)[0])
+
+
+def test_past_end_window_is_skipped_by_policy():
+    config = ReshapingConfig(past_end_policy="skip")
+    simulator, reshaper = _build(config, [0.0, 100.0], [[20.0, 0.0], [20.0, 0.0]],
+                                 duration=1.5, accuracy=1e-4)
+    simulator.AdvanceTo(1.5)
+    window = reshaper.latched_window(reshaper.GetMyContextFromRoot(simulator.get_context()))
+    assert window.t_f <= 1.5 + 1e-9  # the last latch (t = 0.5) ends at 1.5; later ones skip
+
+
+@pytest.mark.parametrize("field, change, message", [
+    ("num_waypoints", {"num_waypoints": 4}, ">= 5"),
+    ("delta", {"delta": 0.0}, "> 0"),
+    ("delta", {"delta": -0.1}, "> 0"),
+    ("settling_time", {"settling_time": 0.0}, "> 0"),
+    ("lower_bound", {"lower_bound": [0.3, -0.2], "upper_bound": [0.2, -0.1]}, "ξ⁻"),
+    ("past_end_policy", {"past_end_policy": ""}, "running past the end"),
+    ("alpha", {"alpha": -1.0}, "> 0"),
+])
+def test_bad_parameters_name_the_field(field, change, message):
+    config = dataclasses.replace(ReshapingConfig(), **change)
+    with pytest.raises(ConfigError, match=message) as info:
+        TrajectoryReshaper(config, DESIRED, 20.0, source="test.yaml")
+    assert info.value.field == f"reshaping.{field}"
+    assert "test.yaml" in str(info.value)
+
+
+def test_window_longer_than_the_run_without_a_policy_that_allows_it():
+    with pytest.raises(ConfigError, match="longer than the run") as info:
+        TrajectoryReshaper(ReshapingConfig(past_end_policy="skip"), DESIRED, 0.5)
+    assert info.value.field == "reshaping.delta"
+    TrajectoryReshaper(ReshapingConfig(past_end_policy="run_past"), DESIRED, 0.5)
