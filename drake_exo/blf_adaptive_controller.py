@@ -88,7 +88,16 @@ class ControllerConfig:
       (exp(−1) at the next centre) and features stay smooth over the whole range.
     - Initial weights: a least-squares fit of M, C (Christoffel form) and G = M_g + M_v of the
       *nominal* subject model (the prior the controller assumes) on samples of the lattice box
-      (``initial_weights: nominal_fit``), or zero. Ŵ_d starts at zero.
+      (``initial_weights: nominal_fit``), or zero. Ŵ_d starts at zero. With Table II's K2
+      the gravity torques (≈ 8 N·m shoulder, 3 N·m elbow on the first trajectory) would
+      break the barrier at once from zero weights; the prior removes most of them.
+    - Leakage θ toward zero as in (45)-(48): the priors then fade with time constant
+      1/(Γθ) = 20 s unless z2 sustains them, and the observer takes over the lumped
+      residual; ``leakage_target: initial`` keeps them (same proof, W* − Ŵ(0) in (64)).
+    - sgn(z2) ≈ tanh(z2/ε), ε = 0.05 rad/s: below ε the robust term acts as a damping
+      Kr/ε ≤ 10 N·m·s/rad, which does not stiffen the loop.
+    - T_f = 0.01 s: the q̈ and torque filters at 100 rad/s, well above the ≈ 10 rad/s of the
+      observer loop and slow enough not to limit explicit integrator steps.
     """
 
     #: k_d, the barrier on ‖z1‖ [rad] (32).
