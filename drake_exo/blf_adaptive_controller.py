@@ -374,7 +374,7 @@ class BLFAdaptiveController(LeafSystem):
         self._xdot = np.zeros(start)
         self._Z_DG, self._Z_C, self._Z_d = np.zeros(6), np.zeros(8), np.zeros(6)
 
-        self.DeclareContinuousState(BasicVector(x0))
+        state_index = self.DeclareContinuousState(BasicVector(x0))
         self._state_port = self.DeclareVectorInputPort("state", 2 * _N)
         self._q_r = self.DeclareVectorInputPort("q_r", _N)
         self._qdot_r = self.DeclareVectorInputPort("qdot_r", _N)
@@ -392,6 +392,8 @@ class BLFAdaptiveController(LeafSystem):
                                      prerequisites_of_calc={self._cache.ticket()})
         self.DeclareVectorOutputPort("diagnostics", len(DIAGNOSTICS), self._calc_diagnostics,
                                      prerequisites_of_calc={self._cache.ticket()})
+        #: The whole adaptive state (layout ``state_slices``), for logging and verification.
+        self.DeclareStateOutputPort("adaptive_state", state_index)
         self.DeclareInitializationUnrestrictedUpdateEvent(self._initialize)
 
     # -- computations ------------------------------------------------------------------------

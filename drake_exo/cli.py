@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from drake_exo.config_io import ConfigError
+from drake_exo.kinematics import WorkspaceError
 from drake_exo.scenario import SCENARIOS_DIR, load_scenario
 
 __all__ = ["main"]
@@ -70,6 +71,12 @@ def _diagram(args) -> int:
     return 0
 
 
+def _verify(args) -> int:
+    from drake_exo.verification import run_verification
+
+    return run_verification(args.results, args.out)
+
+
 def _list(args) -> int:
     for path in sorted(SCENARIOS_DIR.glob("*.yaml")):
         print(f"{path.stem:24s} {load_scenario(path).description}")
@@ -103,6 +110,15 @@ def make_parser() -> argparse.ArgumentParser:
                      help="1: top-level blocks only; 2: one level deeper (default)")
     dia.set_defaults(run=_diagram)
 
+    ver = commands.add_parser(
+        "verify", help="check the paper's stability claims on a results folder "
+                       "(exit 1 if any claim fails)")
+    ver.add_argument("results", type=Path, help="a folder written by 'drake-exo simulate'")
+    ver.add_argument("--out", type=Path, default=None,
+                     help="where to write verification.json, the report and plots "
+                          "(default: RESULTS/verification)")
+    ver.set_defaults(run=_verify)
+
     lst = commands.add_parser("list", help="list the shipped scenarios")
     lst.set_defaults(run=_list)
     return parser
@@ -112,12 +128,9 @@ def main(argv: list[str] | None = None) -> int:
     args = make_parser().parse_args(argv)
     try:
         return args.run(args)
-    except ConfigError as e:
+    except (ConfigError, OSError) as e:
         print(f"drake-exo: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except (OSError, ValueError) as e:
-        print(f"drake-exo: error: {e}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except RuntimeError as e:
+    except (RuntimeError, WorkspaceError) as e:
         print(f"drake-exo: the run failed: {e}", file=sys.stderr)
         return EXIT_FAILED

@@ -5,10 +5,10 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-__all__ = ["plot_run", "plot_subject_overlay", "FIGURES"]
+__all__ = ["FIGURES", "plot_run", "plot_subject_overlay"]
 
 JOINT_NAMES = ("shoulder", "elbow")
 #: The PNG files ``plot_run`` writes, with what each shows.
@@ -24,8 +24,7 @@ FIGURES = {
 
 
 def _diag(signals: dict, prefix: str) -> np.ndarray:
-    keys = sorted(k for k in signals if k.startswith(f"diag_{prefix}"))
-    return np.column_stack([signals[k] for k in keys])
+    return np.column_stack([signals[f"diag_{prefix}_{joint}"] for joint in JOINT_NAMES])
 
 
 def _save(fig, path: Path) -> None:
@@ -99,7 +98,7 @@ def plot_run(signals: dict, k_d: float, out_dir: Path, title: str = "") -> list[
 
     fig, ax = plt.subplots(figsize=(8, 3.5))
     for net in ("D", "C", "G", "d"):
-        key = f"diag_W_{net}_norm"
+        key = f"diag_norm_W_{net}"
         if key in signals:
             ax.plot(t, signals[key], label=rf"$\|\hat W_{net}\|$")
     ax.set(xlabel="t [s]", title="Fig. 8: network weight norms")

@@ -6,7 +6,7 @@ from the built plant). A reference outside the workspace stops the run with a cl
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from drake_exo.kinematics import ArmKinematics
 
@@ -24,7 +24,9 @@ class JointReference(LeafSystem):
         self._inputs = [self.DeclareVectorInputPort(name, 2)
                         for name in ("x_r", "xdot_r", "xddot_r")]
         self._solution = self.DeclareCacheEntry(
-            "joint_reference", lambda: AbstractValue.Make(np.zeros(6)), self._calc_solution,
+            "joint_reference",
+            ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(6)),
+                          calc=self._calc_solution),
             prerequisites_of_calc={port.ticket() for port in self._inputs})
         for i, name in enumerate(("q_r", "qdot_r", "qddot_r")):
             self.DeclareVectorOutputPort(

@@ -1,0 +1,146 @@
+"""A run's results folder (DESIGN section 7), written atomically.
+
+    OUT/summary.json   metrics, integrator statistics, wall time, real-time factor, versions
+    OUT/signals.npz    every logged signal (``t`` plus one array per port, samples × size)
+    OUT/scenario.yaml  the scenario exactly as run
+    OUT/figures/*.png  Figs. 5(a)-(f) and 8 for this run
+    OUT/diagram.svg    the diagram (Graphviz)
+
+Everything is written to a hidden sibling folder first and renamed into place at the end, so
+a failed or interrupted run never leaves a folder that looks finished.
+"""
+
+import json
+import os
+import platform
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.yaml import yaml_dump_typed
+
+from drake_exo import __version__
+from drake_exo.blf_adaptive_controller import DIAGNOSTICS
+from drake_exo.simulation import RunResult
+
+__all__ = ["SUMMARY_KEYS", "ResultsWriter", "derived_signals", "summarize"]
+
+SUMMARY_KEYS = ("scenario", "sim_time_s", "wall_time_s", "real_time_factor", "integrator",
+                "max_z1_norm", "k_d", "rms_error_rad", "max_abs_torque", "human_effort",
+                "pdnn_max_gap", "versions")
+
+
+def _versions() -> dict:
+    from importlib.metadata import PackageNotFoundError, version
+
+    def installed(name: str) -> str:
+        try:
+            return version(name)
+        except PackageNotFoundError:
+            return "not installed"
+
+    return dict(drake_exo=__version__, drake=installed("drake"), numpy=np.__version__,
+                matplotlib=installed("matplotlib"), python=platform.python_version())
+
+
+def derived_signals(result: RunResult) -> dict[str, np.ndarray]:
+    """Signals computed after the run from logged ones: x_d*, its joint version q_d*, the
+    joint version of the reshaped x_d, and the diagnostics split by name."""
+    s = result.signals
+    exo = result.exo
+    t = s["t"]
+    x_star = exo.desired.sample(t)
+    out = {"x_d_star": x_star,
+           "q_d_star": np.array([exo.kinematics.inverse(x) for x in x_star]),
+           "q_d": np.array([exo.kinematics.inverse(x) for x in s["x_d"]])}
+    for i, name in enumerate(DIAGNOSTICS):
+        out[f"diag_{name}"] = s["diagnostics"][:, i]
+    return out
+
+
+def summarize(result: RunResult) -> dict:
+    """The metrics of ``summary.json`` (all finite for a successful run)."""
+    s, stats = result.signals, result.stats
+    t = s["t"]
+    z1 = s["state"][:, :2] - s["q_r"]
+    force_sq = np.sum(s["F_h"] ** 2, axis=1)
+    scenario = result.scenario
+    return dict(
+        scenario=dict(source=scenario.source, description=scenario.description,
+                      subject=scenario.subject.name, duration=scenario.duration,
+                      seed=scenario.seed),
+        sim_time_s=stats["sim_time_s"],
+        wall_time_s=stats["wall_time_s"],
+        real_time_factor=stats["sim_time_s"] / stats["wall_time_s"],
+        integrator={k: stats[k] for k in ("name", "accuracy", "max_step_size", "steps",
+                                          "derivative_evaluations",
+                                          "step_shrinkages_from_error_control")},
+        max_z1_norm=result.max_z1_norm,
+        k_d=scenario.controller.k_d,
+        rms_error_rad=np.sqrt(np.mean(z1**2, axis=0)).tolist(),
+        max_abs_torque=np.max(np.abs(s["tau"]), axis=0).tolist(),
+        human_effort=float(np.trapezoid(force_sq, t)),
+        pdnn_max_gap=pdnn_max_gap(result),
+        versions=_versions(),
+    )
+
+
+def latch_times(t: np.ndarray, gap: np.ndarray) -> np.ndarray:
+    """Times at which a window was latched: the gap restarts at 1 (v = 0 is no deformation,
+    so ‖x̃ − x̃*‖ / ‖x̃* − x_d‖ = 1) from a settled value."""
+    jumps = np.flatnonzero((gap[1:] > 0.5) & (gap[1:] - gap[:-1] > 0.25)) + 1
+    return t[jumps]
+
+
+def pdnn_max_gap(result: RunResult) -> float:
+    """Largest relative gap of the PDNN to the exact QP optimum, sampled once each window
+    has had its settling time (0 when no window was latched)."""
+    s, config = result.signals, result.scenario.reshaping
+    t, gap = s["t"], s["gap"][:, 0]
+    settled = np.zeros(len(t), dtype=bool)
+    starts = latch_times(t, gap)
+    ends = np.append(starts[1:], np.inf)[: len(starts)]
+    for start, end in zip(starts, ends, strict=True):
+        settled |= (t >= start + config.settling_time) & (t < min(end, start + config.window))
+    return float(np.max(gap[settled])) if np.any(settled) else 0.0
+
+
+class ResultsWriter:
+    """Creates the hidden staging folder up front (so an unwritable destination fails before
+    any simulation), and moves it into place on ``commit``."""
+
+    def __init__(self, out_dir: str | Path):
+        self.out = Path(out_dir).resolve()
+        try:
+            self.out.parent.mkdir(parents=True, exist_ok=True)
+            self.staging = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.partial-",
+                                                 dir=self.out.parent))
+        except OSError as e:
+            raise OSError(f"cannot write results to {self.out}: {e.strerror or e}") from None
+
+    def write(self, result: RunResult, summary: dict) -> None:
+        staging = self.staging
+        signals = dict(result.signals)
+        signals.update(derived_signals(result))
+        np.savez_compressed(staging / "signals.npz", **signals)
+        (staging / "scenario.yaml").write_text(yaml_dump_typed(result.scenario))
+        with open(staging / "summary.json", "w") as f:
+            json.dump(summary, f, indent=2, allow_nan=False)
+
+    @property
+    def path(self) -> Path:
+        return self.staging
+
+    def commit(self) -> Path:
+        if self.out.exists():
+            trash = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.old-", dir=self.out.parent))
+            os.replace(self.out, trash / self.out.name)
+            os.replace(self.staging, self.out)
+            shutil.rmtree(trash, ignore_errors=True)
+        else:
+            os.replace(self.staging, self.out)
+        return self.out
+
+    def abort(self) -> None:
+        shutil.rmtree(self.staging, ignore_errors=True)

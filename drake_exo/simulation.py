@@ -1,0 +1,144 @@
+"""The one place that runs the diagram: ``simulate(scenario)``.
+
+Drake's ``SimulatorConfig`` from the scenario (optionally overridden) goes through
+``ApplySimulatorConfig``; a monitor stops the run on a barrier violation (Theorem 5) and
+tracks ‖z1‖ at every accepted step; a progress line reports simulated time.
+"""
+
+import dataclasses
+import sys
+import time
+
+import numpy as np
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
+from pydrake.systems.framework import DiagramBuilder, EventStatus
+from pydrake.systems.primitives import LogVectorOutput
+
+from drake_exo.diagram import ExoDiagram, build_diagram
+from drake_exo.scenario import Scenario
+
+__all__ = ["LOGGED_PORTS", "RunResult", "simulate"]
+
+#: Exported ports of the Fig. 2 diagram that a run records.
+LOGGED_PORTS = ("state", "q_r", "qdot_r", "x_d", "x_r", "F_h", "F_measured", "tau",
+                "tau_command", "tau_e", "f_dis", "diagnostics", "residual", "gap")
+
+
+@dataclasses.dataclass
+class RunResult:
+    """Signals (``t`` and one array per logged port, samples × size) and run statistics."""
+
+    scenario: Scenario
+    signals: dict[str, np.ndarray]
+    config: SimulatorConfig
+    stats: dict
+    max_z1_norm: float
+    exo: ExoDiagram
+
+
+class _Progress:
+    """A one-line progress report in simulated time (a bar on a terminal, else 10 % lines)."""
+
+    def __init__(self, duration: float, enabled: bool):
+        self.duration, self.enabled = duration, enabled
+        self.tty = sys.stderr.isatty()
+        self.start = time.perf_counter()
+        self.next_line = 0.1
+
+    def update(self, t: float) -> None:
+        if not self.enabled:
+            return
+        fraction = t / self.duration
+        wall = time.perf_counter() - self.start
+        text = (f"{t:6.2f}/{self.duration:.2f} s simulated, {wall:6.1f} s wall, "
+                f"real-time factor {t / wall if wall > 0 else 0.0:5.2f}")
+        if self.tty:
+            bar = "#" * int(30 * fraction)
+            print(f"\r[{bar:<30}] {text}", end="", file=sys.stderr, flush=True)
+        elif fraction >= self.next_line - 1e-9:
+            print(f"[{100 * fraction:3.0f}%] {text}", file=sys.stderr, flush=True)
+            self.next_line += 0.1
+
+    def close(self) -> None:
+        if self.enabled and self.tty:
+            print(file=sys.stderr)
+
+
+def _simulator_config(scenario: Scenario, integrator: str | None,
+                      accuracy: float | None) -> SimulatorConfig:
+    config = SimulatorConfig(**{f.name: getattr(scenario.simulator, f.name)
+                                for f in SimulatorConfig.__fields__})
+    if integrator is not None:
+        config.integration_scheme = integrator
+    if accuracy is not None:
+        config.accuracy = accuracy
+    return config
+
+
+def simulate(scenario: Scenario, *, integrator: str | None = None,
+             accuracy: float | None = None, log_period: float = 0.01,
+             weights_log_period: float = 0.05, progress: bool = False,
+             duration: float | None = None) -> RunResult:
+    """Builds Fig. 2 for ``scenario`` and simulates it to ``duration`` (default: the
+    scenario's). Signals are logged every ``log_period``; the controller's 1542 adaptive
+    states every ``weights_log_period`` (as ``adaptive_state`` with times ``t_adaptive``).
+    Raises RuntimeError naming time and z1 if the barrier breaks."""
+    exo = build_diagram(scenario)
+    builder = DiagramBuilder()
+    fig2 = builder.AddNamedSystem("drake_exo", exo.diagram)
+    loggers = {name: LogVectorOutput(fig2.GetOutputPort(name), builder, log_period)
+               for name in LOGGED_PORTS}
+    weights_logger = LogVectorOutput(fig2.GetOutputPort("adaptive_state"), builder,
+                                     weights_log_period)
+    root = builder.Build()
+    simulator = Simulator(root)
+    config = _simulator_config(scenario, integrator, accuracy)
+    ApplySimulatorConfig(config, simulator)
+    context = simulator.get_mutable_context()
+    plant_context = exo.plant.GetMyMutableContextFromRoot(context)
+    exo.plant.SetPositions(plant_context, exo.q0)
+    exo.plant.SetVelocities(plant_context, np.zeros(2))
+
+    fig2_context = fig2.GetMyContextFromRoot(context)
+    controller_context = exo.controller.GetMyContextFromRoot(context)
+    state_port, reference_port = fig2.GetOutputPort("state"), fig2.GetOutputPort("q_r")
+    peak = {"z1": 0.0}
+
+    def monitor(root_context) -> EventStatus:
+        # Theorem 5's barrier at every accepted step; the controller words the failure.
+        z1 = state_port.Eval(fig2_context)[:2] - reference_port.Eval(fig2_context)
+        peak["z1"] = max(peak["z1"], float(np.sqrt(z1 @ z1)))
+        return exo.controller.barrier_status(controller_context)
+
+    simulator.set_monitor(monitor)
+    end = scenario.duration if duration is None else duration
+    report = _Progress(end, progress)
+    wall_start = time.perf_counter()
+    simulator.Initialize()
+    try:
+        for t in np.linspace(0.0, end, 101)[1:]:
+            simulator.AdvanceTo(t)
+            report.update(t)
+    finally:
+        report.close()
+    wall = time.perf_counter() - wall_start
+
+    integrator_ = simulator.get_integrator()
+    stats = dict(
+        name=config.integration_scheme, accuracy=config.accuracy,
+        max_step_size=config.max_step_size,
+        steps=integrator_.get_num_steps_taken(),
+        derivative_evaluations=integrator_.get_num_derivative_evaluations(),
+        step_shrinkages_from_error_control=(
+            integrator_.get_num_step_shrinkages_from_error_control()),
+        sim_time_s=end, wall_time_s=wall)
+    signals = {}
+    for name, logger in loggers.items():
+        log = logger.FindLog(context)
+        signals.setdefault("t", log.sample_times().copy())
+        signals[name] = log.data().T.copy()
+    log = weights_logger.FindLog(context)
+    signals["t_adaptive"] = log.sample_times().copy()
+    signals["adaptive_state"] = log.data().T.copy()
+    return RunResult(scenario=scenario, signals=signals, config=config, stats=stats,
+                     max_z1_norm=peak["z1"], exo=exo)
