@@ -11,39 +11,44 @@ keeps the state small (metres of deformation, not of position). Then b = 0 and t
 
 Scaling (DESIGN §6). Multiplying the objective (19) by a constant s and the equality rows (20)
 by a constant β changes neither the minimizer nor the LVI's solutions (25), but it changes the
-PDNN's dynamics v̇ = −λ(I+Hᵀ)(Hv + μ) (no bound active) and, with a bound active, the
-relaxation modes v̇ᵢ = λ(ξᵢ − vᵢ) of rate λ·1 that the projection adds. We measured, for N = 11,
-the ratio of the fastest rate (over no bound and 1, 3, 5, 7 active interior waypoints) to the
-slowest decay rate of the unconstrained dynamics, and the number of fastest time constants the
-2 % settling takes (what an explicit integrator pays):
+PDNN's dynamics v̇ = −λ(I+Hᵀ)(Hv + μ) (no bound active) and, with a bound active, adds
+relaxation modes v̇ᵢ ≈ λ(ξᵢ − vᵢ) of rate λ·1 from the projection. Measured for N = 11
+(`rate_spread`, `settling_units`, `rk3_stable_step`): the ratio of the fastest |eigenvalue| of
+(I+Hᵀ)H to its slowest decay rate, and the number of runge_kutta3 steps at its stability limit
+(taken over no bound and 1, 3, 5, 7 active interior waypoints) that the primal relative error
+needs to stay below 2 % and below 10⁻⁴ from the warm start v = 0:
 
-==========================  ============  ============  ==============
-scaling                     rate spread   fast · T_2%   fast · T_1e-4
-==========================  ============  ============  ==============
-W = R/α (paper), α = 1e-3   6·10¹³        —             —
-W = R                       7.9·10⁴       3.2·10⁵       7.2·10⁵
-W = R/‖R‖, β = 1            2.0·10³       7.8·10³       1.8·10⁴
-W = R/‖R‖, β = 0.029 (ours) 1.2·10³       5.5·10³       1.1·10⁴
-==========================  ============  ============  ==============
+=============================  ============  ===============  ================
+scaling                        rate spread   RK3 steps, 2 %   RK3 steps, 1e-4
+=============================  ============  ===============  ================
+W = R/α (paper), α = 10⁻³      6.4·10¹³      —                —
+W = R, β = 1                   7.9·10⁴       1.3·10⁵          2.9·10⁵
+W = R/‖R‖₂, β = 1              2.0·10³       3.1·10³          7.3·10³
+W = R/‖R‖₂, β = 0.0304 (ours)  1.15·10³      2.3·10³          5.0·10³
+=============================  ============  ===============  ================
 
-The chosen scaling: s = α/‖R‖₂, so W = R/‖R‖₂ (fastest primal rate ≈ 1 + 1, matching the
-projection's rate 1: shrinking W further makes the projection modes the stiff ones, growing it
-lets the HᵀH part of (I+Hᵀ)H dominate), and β maximizing the slowest decay rate of (I+Hᵀ)H
-(`optimal_equality_scale`, ≈ 0.029 for N = 11: the dual modes then damp the slowest primal mode
-critically). A diagonal variable scaling (bounds scaled alike) was also searched numerically and
-gained < 10 % in settling cost, so it is not used.
+The chosen scaling: s = α/‖R‖₂, so W = R/‖R‖₂, and β maximizing the slowest decay rate of
+(I+Hᵀ)H (`optimal_equality_scale`, 0.0304 for N = 11: the dual modes then damp the slowest
+primal mode critically). With W = R/‖R‖₂ the fastest primal rate (w + w² = 2) matches the
+projection's rate 1: a smaller W makes the projection modes the stiff ones, a larger one lets
+the HᵀH part of (I+Hᵀ)H dominate; a grid over s·‖R‖₂ ∈ [0.3, 1.5] and β found no point more than
+~15 % better in RK3 steps. A diagonal variable scaling (bounds scaled alike) gained < 10 %, so
+none is used.
 
-What λ means then. λ multiplies this scaled (27); its unconstrained dynamics have the fixed
-relative-error response ‖Φ(t) − Φ*‖/‖Φ*‖ from v = 0 (independent of α, F̂_h and x_d, since
-Φ* is linear in α F̂_h). The network is specified by its settling time T (primal relative error
-below 2 % for good) and λ = τ₂ / T, with τ₂ ≈ 2.82·10³ for N = 11 (`settling_units`); the error
-stays below 10⁻⁴ after ≈ 2.0 T. T = 0.4 s gives λ ≈ 7.1·10³ s⁻¹ and a fastest rate ≈ 1.4·10⁴ s⁻¹.
+What λ means then. λ multiplies this scaled (27). Its unconstrained response
+‖Φ(t) − Φ*‖/‖Φ*‖ from v = 0 is a fixed function of λt (independent of α, F̂_h and x_d, as Φ*
+is linear in α F̂_h): below 2 % for λt ≥ τ₂ = 2847 and below 10⁻⁴ for λt ≥ 6230 (N = 11).
+The network is therefore specified by its settling time T (`ReshapingConfig.settling_time`) and
+λ = τ₂ / T: the default T = 0.4 s gives λ = 7.12·10³ s⁻¹, fastest rate 1.42·10⁴ s⁻¹, error
+below 10⁻⁴ after 0.88 s, and an RK3 stability limit of 1.8·10⁻⁴ s (≈ 5.7·10³ steps per 1 s
+window while the network is live; none while it is idle).
 """
 
 import functools
 from math import comb
 
 import numpy as np
+import scipy.integrate
 import scipy.linalg
 import scipy.optimize
 from pydrake.solvers import (
@@ -65,9 +70,12 @@ __all__ = [
     "optimal_equality_scale",
     "pdnn_bounds",
     "pdnn_field",
+    "pdnn_gap_history",
+    "pdnn_rk3_solve",
     "project",
     "qp_terms",
     "rate_spread",
+    "rk3_stable_step",
     "settling_units",
     "third_difference_matrix",
 ]
@@ -342,3 +350,65 @@ class BezierBasis:
         up[2:] = u ** self.powers
         basis = np.stack([up[2:], self._d1 * up[1:-1] / T, self._d2 * up[:-2] / (T * T)])
         return basis @ (control_points @ self.C).T
+
+
+# --- Verification and benchmarking helpers (analysis/pdnn_convergence.py) -------------------
+
+def rk3_stable_step(H: np.ndarray, lam: float) -> float:
+    """Largest step h of the 3rd-order explicit Runge-Kutta method (runge_kutta3) for which
+    (27) is linearly stable, over no bound and 1, 3, 5, 7 active interior waypoints."""
+    n = len(H)
+    spectra = []
+    for count in (0, 1, 3, 5, 7):
+        active = np.zeros(n)
+        first = (n - 4) // 2 - count // 2
+        active[first:first + count] = 1.0
+        J = (np.eye(n) + H.T) @ (np.diag(active) + np.diag(1.0 - active) @ H)
+        spectra.append(-lam * np.linalg.eigvals(J))
+    z = np.concatenate(spectra)
+    lo, hi = 0.0, 10.0 / np.abs(z).max()
+    for _ in range(60):
+        h = 0.5 * (lo + hi)
+        w = h * z
+        if np.all(np.abs(1 + w + w * w / 2 + w**3 / 6) <= 1 + 1e-12):
+            lo = h
+        else:
+            hi = h
+    return lo
+
+
+def pdnn_gap_history(qp: ScaledReshapingQp, f_h: float, lam: float, times: np.ndarray,
+                     lower: np.ndarray, upper: np.ndarray, x_opt: np.ndarray,
+                     x_d: np.ndarray) -> np.ndarray:
+    """‖x̃(t) − x̃*‖/‖x̃* − x_d‖ of (27) from v = 0, integrated by LSODA (rtol 1e-11)."""
+    mu = qp.mu(f_h)
+    lo, hi = qp.bounds(x_d, lower, upper)
+    sol = scipy.integrate.solve_ivp(lambda _, v: pdnn_field(v, qp.H, mu, lo, hi, lam),
+                                    (0.0, times[-1]), np.zeros(qp.n + qp.m), t_eval=times,
+                                    method="LSODA", rtol=1e-11, atol=1e-15)
+    phi_opt = x_opt - x_d
+    return np.linalg.norm(sol.y[:qp.n] - phi_opt[:, None], axis=0) / np.linalg.norm(phi_opt)
+
+
+def pdnn_rk3_solve(qp: ScaledReshapingQp, mu: np.ndarray, lower: np.ndarray,
+                   upper: np.ndarray, lam: float, phi_opt: np.ndarray, tolerance: float,
+                   max_steps: int = 200000) -> tuple[int, float, np.ndarray]:
+    """The PDNN as a solver: fixed-step RK3 at 0.9× its stable step until the primal relative
+    error is below ``tolerance``. Returns (steps, network time [s], v)."""
+    h = 0.9 * rk3_stable_step(qp.H, lam)
+    H, Ht = qp.H, qp.H.T
+    scale = 1.0 / np.linalg.norm(phi_opt)
+    v = np.zeros(qp.n + qp.m)
+
+    def f(v):
+        e = np.minimum(np.maximum(v - (H @ v + mu), lower), upper) - v
+        return lam * (e + Ht @ e)
+
+    for step in range(1, max_steps + 1):
+        k1 = f(v)
+        k2 = f(v + 0.5 * h * k1)
+        k3 = f(v - h * k1 + 2.0 * h * k2)
+        v = v + h / 6.0 * (k1 + 4.0 * k2 + k3)
+        if np.linalg.norm(v[:qp.n] - phi_opt) * scale < tolerance:
+            return step, step * h, v
+    raise RuntimeError(f"PDNN did not reach {tolerance} in {max_steps} steps")

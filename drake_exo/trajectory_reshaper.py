@@ -6,7 +6,7 @@ State (in the Context):
   duals)], axis x first. The QP is scaled as documented in `drake_exo.reshaping_qp`.
 - abstract: a `ReshapingWindow` — the latched t_i, the segment x_d of the current desired
   trajectory at the N waypoints, F̂_h = 1·f_h(t_i) (11), the PDNN's μ and bounds, the exact
-  optimum (KKT, or Clarabel when a bound is active) and earlier, frozen deformations.
+  optimum (KKT, or OSQP when a bound is active) and earlier, frozen deformations.
 
 Events: every ``check_period`` an unrestricted update samples F_h. If ‖F_h‖ > force_threshold
 and no window is active (or one is, but was latched at least ``relatch_interval`` ago) it
@@ -151,7 +151,7 @@ class TrajectoryReshaper(LeafSystem):
         self._offsets = config.delta * np.arange(n_way)
         self._lower = np.asarray(config.lower_bound, dtype=float)
         self._upper = np.asarray(config.upper_bound, dtype=float)
-        self._clarabel = QpSolver(n_way, config.alpha, "clarabel")
+        self._bounded_solver = QpSolver(n_way, config.alpha, "osqp")
 
         self.DeclareContinuousState(2 * self._n)
         self._window_index = self.DeclareAbstractState(AbstractValue.Make(ReshapingWindow()))
@@ -270,9 +270,9 @@ class TrajectoryReshaper(LeafSystem):
             v_star = qp.kkt_solve(mu[axis])
             phi = v_star[:n]
             if np.any(phi < lower[axis, :n] - _EPS) or np.any(phi > upper[axis, :n] + _EPS):
-                self._clarabel.update(x_d[axis], force[axis], x_d[axis] + lower[axis, :n],
+                self._bounded_solver.update(x_d[axis], force[axis], x_d[axis] + lower[axis, :n],
                                       x_d[axis] + upper[axis, :n])
-                phi = self._clarabel.solve() - x_d[axis]
+                phi = self._bounded_solver.solve() - x_d[axis]
                 v_star = np.concatenate([phi, qp.dual_from_primal(phi, mu[axis])])
             x_opt[axis], v_opt[axis] = x_d[axis] + phi, v_star
         size = float(np.linalg.norm(x_opt - x_d))
