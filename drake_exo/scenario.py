@@ -48,6 +48,9 @@ class Scenario:
     simulator: SimulatorConfig = dataclasses.field(default_factory=_default_simulator)
     #: Simulated time [s].
     duration: float = 20.0
+    #: z1(0) = q(0) − q_r*(0) [rad]: the plant starts this far from the reference. Theorem 5
+    #: needs ‖z1(0)‖ < k_d.
+    initial_joint_error: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0])
     #: Seeds every random source of the run (sensor noise, Monte Carlo draws).
     seed: int = 0
     #: Where the scenario was read from: set by ``load_scenario``; not a YAML field.
@@ -59,6 +62,14 @@ class Scenario:
         check_nonnegative(self.source, "seed", self.seed)
         check_positive(self.source, "simulator.accuracy", self.simulator.accuracy)
         check_positive(self.source, "simulator.max_step_size", self.simulator.max_step_size)
+        if len(self.initial_joint_error) != 2:
+            raise ConfigError(self.source, "initial_joint_error",
+                              f"needs 2 entries (shoulder, elbow), got {self.initial_joint_error}")
+        z1_norm = sum(e * e for e in self.initial_joint_error) ** 0.5
+        if not z1_norm < self.controller.k_d:
+            raise ConfigError(self.source, "initial_joint_error",
+                              f"‖z1(0)‖ = {z1_norm:.4g} rad must be < k_d = "
+                              f"{self.controller.k_d} rad (Theorem 5)")
         for name in ("subject", "desired_trajectory", "human_force", "reshaping", "impedance",
                      "controller", "disturbance"):
             section = getattr(self, name)

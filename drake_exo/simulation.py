@@ -96,7 +96,7 @@ def simulate(scenario: Scenario, *, integrator: str | None = None,
     ApplySimulatorConfig(config, simulator)
     context = simulator.get_mutable_context()
     plant_context = exo.plant.GetMyMutableContextFromRoot(context)
-    exo.plant.SetPositions(plant_context, exo.q0)
+    exo.plant.SetPositions(plant_context, exo.q0 + np.asarray(scenario.initial_joint_error))
     exo.plant.SetVelocities(plant_context, np.zeros(2))
 
     fig2_context = fig2.GetMyContextFromRoot(context)
