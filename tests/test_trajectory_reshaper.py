@@ -200,3 +200,25 @@ def test_window_longer_than_the_run_without_a_policy_that_allows_it():
         TrajectoryReshaper(ReshapingConfig(past_end_policy="skip"), DESIRED, 0.5)
     assert info.value.field == "reshaping.delta"
     TrajectoryReshaper(ReshapingConfig(past_end_policy="run_past"), DESIRED, 0.5)
+
+
+def test_active_bound_holds_on_the_optimum_and_on_the_output():
+    upper_x = 0.415  # x_d* peaks at 0.40 m at t = 2 s; a 10 N push adds ~2-3 cm
+    config = ReshapingConfig(relatch_interval=100.0, upper_bound=[upper_x, -0.10])
+    t_on = 1.5
+    simulator, reshaper = _build(config, [0.0, t_on, 100.0],
+                                 [[0.0, 0.0], [10.0, 0.0], [10.0, 0.0]])
+    simulator.AdvanceTo(t_on + 1e-6)
+    ctx = reshaper.GetMyContextFromRoot(simulator.get_context())
+    window = reshaper.latched_window(ctx)
+    assert window.active and window.t_i == pytest.approx(t_on, abs=1e-9)
+    assert np.max(window.x_opt[0]) == pytest.approx(upper_x, abs=1e-9)  # the bound is active
+    solver = rq.QpSolver(config.num_waypoints, config.alpha, "clarabel")
+    solver.update(window.x_d[0], window.f_h[0], config.lower_bound[0], upper_x)
+    np.testing.assert_allclose(window.x_opt[0], solver.solve(), atol=1e-6)
+    peak = 0.0
+    for t in np.linspace(t_on + 0.05, window.t_f - 0.05, 60):
+        simulator.AdvanceTo(t)
+        peak = max(peak, _outputs(simulator, reshaper)["x_d"][0])
+    assert upper_x - 0.005 < peak <= upper_x + 1e-12
+    assert _outputs(simulator, reshaper)["gap"][0] <= 1e-4
