@@ -336,20 +336,23 @@ class BezierBasis:
             for j in range(k, n):
                 C[k, j] = comb(d, k) * comb(d - k, j - k) * (-1.0) ** (j - k)
         self.C = C
+        self._Ct = C.T.copy()
         self.powers = np.arange(n, dtype=float)
-        self._d1 = self.powers.copy()
-        self._d2 = self.powers * (self.powers - 1.0)
+        self._d1 = self.powers[1:].copy()
+        self._d2 = (self.powers * (self.powers - 1.0))[2:].copy()
+        self._basis = np.zeros((3, n))
 
     def evaluate(self, control_points: np.ndarray, t0: float, T: float, t: float
                  ) -> np.ndarray:
         """[value, d/dt, d²/dt²] at time t, shape (3, dim); control_points (dim, n)."""
-        u = (t - t0) / T
-        n = len(self.powers)
-        up = np.empty(n + 2)
-        up[:2] = 0.0
-        up[2:] = u ** self.powers
-        basis = np.stack([up[2:], self._d1 * up[1:-1] / T, self._d2 * up[:-2] / (T * T)])
-        return basis @ (control_points @ self.C).T
+        up = ((t - t0) / T) ** self.powers
+        basis = self._basis
+        basis[0] = up
+        np.multiply(self._d1, up[:-1], out=basis[1, 1:])
+        basis[1, 1:] /= T
+        np.multiply(self._d2, up[:-2], out=basis[2, 2:])
+        basis[2, 2:] /= T * T
+        return (basis @ self._Ct) @ control_points.T
 
 
 # --- Verification and benchmarking helpers (analysis/pdnn_convergence.py) -------------------

@@ -149,6 +149,8 @@ class TrajectoryReshaper(LeafSystem):
         self._lam_I_plus_H = self._lam * (np.eye(self._n) + self._qp.H)
         self._bezier = BezierBasis(n_way)
         self._offsets = config.delta * np.arange(n_way)
+        self._free = np.ones(n_way)
+        self._free[self._qp.pinned] = 0.0
         self._lower = np.asarray(config.lower_bound, dtype=float)
         self._upper = np.asarray(config.upper_bound, dtype=float)
         self._bounded_solver = QpSolver(n_way, config.alpha, "osqp")
@@ -218,8 +220,9 @@ class TrajectoryReshaper(LeafSystem):
     def _deformation_points(self, v: np.ndarray, window: ReshapingWindow) -> np.ndarray:
         """Bezier control points of Φ: the primal clipped to (21), pinned points of (15) = 0."""
         n = self._config.num_waypoints
-        points = np.minimum(np.maximum(v[:, :n], window.lower[:, :n]), window.upper[:, :n])
-        points[:, self._qp.pinned] = 0.0
+        points = np.maximum(v[:, :n], window.lower[:, :n])
+        np.minimum(points, window.upper[:, :n], out=points)
+        points *= self._free
         return points
 
     def _base(self, t: float, frozen: tuple) -> np.ndarray:
