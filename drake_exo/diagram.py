@@ -95,9 +95,10 @@ def _build_outer_loop(scenario: Scenario, desired, kinematics):
     builder = DiagramBuilder()
     reshaper = builder.AddNamedSystem(
         "trajectory_reshaper",
-        TrajectoryReshaper(scenario.reshaping, desired, scenario.duration))
+        TrajectoryReshaper(scenario.reshaping, desired, scenario.duration, scenario.source))
     impedance = builder.AddNamedSystem(
-        "impedance_model", ImpedanceModel(scenario.impedance, desired(0.0)[0]))
+        "impedance_model",
+        ImpedanceModel(scenario.impedance, desired(0.0)[0], scenario.source))
     joints = builder.AddNamedSystem("joint_reference", JointReference(kinematics))
     for name in ("x_d", "xdot_d", "xddot_d"):
         builder.Connect(reshaper.GetOutputPort(name), impedance.GetInputPort(name))

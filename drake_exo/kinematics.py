@@ -68,7 +68,7 @@ class ArmKinematics:
         # Angle of the shoulder-to-point line measured from straight down, minus the elbow's.
         q1 = np.arctan2(x[0], -x[1]) - np.arctan2(self.l2 * np.sin(q2),
                                                   self.l1 + self.l2 * np.cos(q2))
-        return np.array([q1, q2])
+        return np.array([(q1 + np.pi) % (2.0 * np.pi) - np.pi, q2])  # q1 in [−π, π)
 
     def joint_reference(self, x: np.ndarray, xdot: np.ndarray, xddot: np.ndarray
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -135,11 +135,6 @@ class TrajectoryReshaper(LeafSystem):
         LeafSystem.__init__(self)
         config.validate(source)
         check_positive(source, "duration", duration)
-        if config.past_end_policy == "skip" and config.window > duration:
-            raise ConfigError(source, "reshaping.delta",
-                              f"the window Δt = (N − 1) δ = {config.window} s is longer than "
-                              f"the run ({duration} s): with past_end_policy 'skip' no window "
-                              f"could ever be latched")
         self._config, self._desired, self._duration = config, desired, duration
         n_way = config.num_waypoints
         self._qp = ScaledReshapingQp(n_way, config.alpha)

@@ -42,8 +42,6 @@ def test_inverse_of_forward_is_the_identity(kin, joint_samples):
                                    rtol=0, atol=1e-10)
 
 
-@pytest.mark.xfail(strict=True, reason="kinematics.inverse returns q1 in (-π, π] + offset, "
-                   "not within the joint limits: q1 near 2.6 rad comes back as q1 - 2π")
 def test_inverse_returns_angles_within_the_joint_limits(exo, kin, joint_samples):
     for q in joint_samples:
         q_back = kin.inverse(kin.forward(q))

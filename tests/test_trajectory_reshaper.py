@@ -195,11 +195,12 @@ def test_bad_parameters_name_the_field(field, change, message):
     assert "test.yaml" in str(info.value)
 
 
-def test_window_longer_than_the_run_without_a_policy_that_allows_it():
-    with pytest.raises(ConfigError, match="longer than the run") as info:
-        TrajectoryReshaper(ReshapingConfig(past_end_policy="skip"), DESIRED, 0.5)
-    assert info.value.field == "reshaping.delta"
-    TrajectoryReshaper(ReshapingConfig(past_end_policy="run_past"), DESIRED, 0.5)
+def test_run_shorter_than_a_window_latches_nothing_when_skipping():
+    simulator, reshaper = _build(ReshapingConfig(past_end_policy="skip"), [0.0, 100.0],
+                                 [[20.0, 0.0], [20.0, 0.0]], duration=0.5, accuracy=1e-4)
+    simulator.AdvanceTo(0.5)
+    window = reshaper.latched_window(reshaper.GetMyContextFromRoot(simulator.get_context()))
+    assert not window.active
 
 
 def test_active_bound_holds_on_the_optimum_and_on_the_output():
