@@ -112,9 +112,12 @@ def plot_run(signals: dict, k_d: float, out_dir: Path, title: str = "") -> list[
         axes[0].plot(t, signals["x_d"][:, j], f"C{j}", label=f"${axis}_d$ reshaped")
     axes[0].set(ylabel="[m]", title="task-space reference")
     axes[0].legend(fontsize=8)
-    gap = np.maximum(signals["gap"][:, 0], 1e-12)
+    gap = np.where(signals["gap"][:, 0] > 0, signals["gap"][:, 0], np.nan)  # no window: blank
     axes[1].semilogy(t, gap)
-    axes[1].set(xlabel="t [s]", ylabel="relative gap", title="PDNN gap to the exact QP optimum")
+    axes[1].axhline(0.02, color="r", ls="--", lw=1, label="2 % settling criterion")
+    axes[1].legend(fontsize=8)
+    axes[1].set(xlabel="t [s]", ylabel="relative gap",
+                title="PDNN gap to the exact QP optimum (open windows only)")
     paths.append(out_dir / "reshaping.png")
     _save(fig, paths[-1])
     return paths
