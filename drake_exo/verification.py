@@ -1,0 +1,619 @@
+"""Checks the paper's stability claims on a results folder: ``drake-exo verify RESULTS``.
+
+Each claim is a measured value, a bound, the relation between them and the equation it
+comes from; ``run_verification`` writes ``verification.json``, ``verification.md`` and plots
+and returns 1 if any claim fails. The claims (see ``verify``):
+
+- Theorem 5 / Lemma 2: ‖z1(t)‖ < k_d at every sample; |x1,i| <= k_a,i = k_d + Y0,i with
+  Y0 = max_t |q_r*| (Assumption 1).
+- Theorem 4's gain conditions, read from ``scenario.yaml`` without the scenario's own
+  validation: K1 > 0, K_d − 2I > 0, K2 − 0.5I > 0, Γ > 0, θ > 0; κ of (63) > 0.
+- V1 (32), V2 (38), V3 (54) along the run; (62) V̇3 <= −κV3 + Z with V̇3 the derivative of
+  the logged V3 (not the formula under test), its integrated form (66), and Theorem 4's
+  compact sets for z1, z2 and the weights; (61) Kr covering the NN errors.
+- Theorem 3 for every latched window: the PDNN gap settles below 2 % by the settling time
+  and below 10⁻⁴ once the window has lasted long enough, its residual decays, and the
+  measured decay rate against λρ.
+- Consistency of the controller's diagnostics with the signals, and of the verifier's
+  ground-truth model with the logged motion (1).
+
+Ground truth (analysis only): M, C, G of the simulated plant (with ``subject.mass_scale``),
+the simulated f_dis and the true F_h. The controller's documented deviations are kept:
+f̂ = ẑ − K_d q̇ is the algebraic observer output (``blf_control`` docstring) and V3 uses the
+true observer error f̃ = f̂ − f_dis, not the controller's measurable surrogate.
+"""
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+from drake_exo import lyapunov as ly
+from drake_exo.config_io import ConfigError, load_typed
+from drake_exo.scenario import Scenario
+
+__all__ = ["Claim", "Verification", "load_results", "run_verification", "verify"]
+
+#: (5): the networks approximate M, C, G "to any degree"; we ask 1 % relative RMS.
+FIT_TOLERANCE = 0.01
+_RELATIONS = {"<": np.less, "<=": np.less_equal, ">": np.greater, ">=": np.greater_equal}
+
+
+@dataclasses.dataclass
+class Claim:
+    """One checked statement: ``measured relation bound``, e.g. max‖z1‖ < k_d."""
+
+    id: str
+    statement: str
+    equation: str
+    measured: float | None
+    relation: str
+    bound: float | None
+    unit: str = ""
+    status: str = "n/a"  # "pass", "fail" or "n/a" (could not be evaluated; see detail)
+    detail: str = ""
+
+    @property
+    def margin(self) -> float | None:
+        """bound − measured for < and <=, measured − bound for > and >= (>= 0 when it holds)."""
+        if self.status == "n/a" or self.measured is None or self.bound is None:
+            return None
+        d = self.bound - self.measured
+        return float(d if self.relation in ("<", "<=") else -d)
+
+    def as_dict(self) -> dict:
+        out = dataclasses.asdict(self)
+        out["margin"] = self.margin
+        return {k: (None if isinstance(v, float) and not np.isfinite(v) else v)
+                for k, v in out.items()}
+
+
+def claim(id: str, statement: str, equation: str, measured, relation: str, bound,
+          unit: str = "", detail: str = "") -> Claim:
+    """A Claim whose status is evaluated now (a NaN measured value fails)."""
+    c = Claim(id, statement, equation, None if measured is None else float(measured),
+              relation, None if bound is None else float(bound), unit, detail=detail)
+    if c.measured is None or c.bound is None:
+        c.status = "n/a"
+    else:
+        c.status = "pass" if bool(_RELATIONS[relation](c.measured, c.bound)) else "fail"
+    return c
+
+
+def not_available(id: str, statement: str, equation: str, reason: str) -> Claim:
+    return Claim(id, statement, equation, None, "", None, status="n/a", detail=reason)
+
+
+@dataclasses.dataclass
+class Verification:
+    """The claims, scalar quantities (for the report) and series (for the plots)."""
+
+    claims: list[Claim]
+    quantities: dict
+    series: dict
+
+    @property
+    def passed(self) -> bool:
+        return not any(c.status == "fail" for c in self.claims)
+
+
+def load_results(results: Path) -> tuple[Scenario, dict[str, np.ndarray]]:
+    """The scenario as run (``scenario.yaml``, loaded *without* Scenario.validate so that
+    invalid gains are reported as failed claims) and the signals of ``signals.npz``."""
+    results = Path(results)
+    for name in ("scenario.yaml", "signals.npz"):
+        if not (results / name).is_file():
+            raise ConfigError(str(results / name), "<file>",
+                              "no such file: not a results folder written by "
+                              "'drake-exo simulate'")
+    scenario = load_typed(Scenario, filename=results / "scenario.yaml")
+    scenario.source = str(results / "scenario.yaml")
+    with np.load(results / "signals.npz") as data:
+        signals = {k: data[k] for k in data.files}
+    return scenario, signals
+
+
+def _diag(s: dict, name: str) -> np.ndarray:
+    from drake_exo.blf_adaptive_controller import DIAGNOSTICS
+
+    return s["diagnostics"][:, DIAGNOSTICS.index(name)]
+
+
+def _pair(s: dict, name: str) -> np.ndarray:
+    return np.c_[_diag(s, f"{name}_shoulder"), _diag(s, f"{name}_elbow")]
+
+
+# -- Theorem 5, Lemma 2, Assumption 1 ---------------------------------------------------------
+
+def barrier_claims(scenario: Scenario, s: dict) -> tuple[list[Claim], dict]:
+    k_d = float(scenario.controller.k_d)
+    q, q_r = s["state"][:, :2], s["q_r"]
+    z1 = q - q_r
+    norm = np.linalg.norm(z1, axis=1)
+    worst = int(np.argmax(norm))
+    Y0 = np.max(np.abs(q_r), axis=0)
+    k_a = k_d + Y0
+    excess = np.max(np.abs(q) - k_a[None], axis=0)
+    claims = [
+        claim("theorem5.initial", "initial error inside the barrier: ‖z1(0)‖ < k_d",
+              "Theorem 5, Ω0", norm[0], "<", k_d, "rad"),
+        claim("theorem5.barrier", "‖z1(t)‖ < k_d for all t (barrier never reached)",
+              "Lemma 2, Theorem 5, (32)", norm[worst], "<", k_d, "rad",
+              f"max at t = {s['t'][worst]:.3f} s; margin {k_d - norm[worst]:.4g} rad "
+              f"({100 * (1 - norm[worst] / k_d):.1f} % of k_d)"),
+        claim("theorem5.output_constraint",
+              "|x1,i| <= k_a,i = k_d + Y0,i, Y0 = max_t |q_r*,i| (worst joint, |x1,i| − k_a,i)",
+              "Assumption 1, Theorem 5", float(np.max(excess)), "<=", 0.0, "rad",
+              f"Y0 = {np.round(Y0, 4).tolist()} rad, k_a = {np.round(k_a, 4).tolist()} rad, "
+              f"max |x1| = {np.round(np.max(np.abs(q), axis=0), 4).tolist()} rad"),
+    ]
+    return claims, dict(z1=z1, z1_norm=norm, k_d=k_d, Y0=Y0.tolist(), k_a=k_a.tolist())
+
+
+# -- Theorem 4's conditions -------------------------------------------------------------------
+
+def gain_claims(scenario: Scenario) -> list[Claim]:
+    c = scenario.controller
+    out = []
+    for name, shift, eq in (("K1", 0.0, "(36), Theorem 4"), ("K_d", 2.0, "(44), (63)"),
+                            ("K2", 0.5, "(43), (63)"), ("Kr", 0.0, "(43)")):
+        v = np.asarray(getattr(c, name), dtype=float)
+        text = f"{name} − {shift:g}I > 0" if shift else f"{name} > 0"
+        out.append(claim(f"theorem4.{name}", f"{text} (λmin of the diagonal gain)",
+                         eq, float(np.min(v - shift)), ">", 0.0, "",
+                         f"{name} = {v.tolist()}"))
+    for kind in ("Gamma", "theta"):
+        for net in ("D", "C", "G", "d"):
+            v = np.asarray(getattr(c, f"{kind}_{net}"), dtype=float)
+            out.append(claim(f"theorem4.{kind}_{net}", f"{kind}_{net} > 0", "(45)-(48), (63)",
+                             float(np.min(v)), ">", 0.0, "", f"{kind}_{net} = {v.tolist()}"))
+    return out
+
+
+# -- V1, V2, V3 and (62) ----------------------------------------------------------------------
+
+def _controller_lattices(scenario: Scenario, exo) -> tuple[dict, object]:
+    """The controller's own lattices and state layout (gains replaced by valid defaults so
+    that a configuration failing Theorem 4 can still be analysed; lattices do not use them)."""
+    from drake_exo.blf_adaptive_controller import BLFAdaptiveController, ControllerConfig
+
+    defaults = ControllerConfig()
+    gains = {f: getattr(defaults, f) for f in ("K1", "K2", "Kr", "K_d", *(
+        f"{k}_{n}" for k in ("Gamma", "theta") for n in "DCGd"))}
+    config = dataclasses.replace(scenario.controller, initial_weights="zero", **gains)
+    controller = BLFAdaptiveController(config, exo, scenario.source)
+    return {"D": controller.lattice_DG, "C": controller.lattice_C, "G": controller.lattice_DG,
+            "d": controller.lattice_d}, controller
+
+
+def _interpolate_weights(s: dict, controller) -> dict[str, np.ndarray]:
+    """Ŵ at the 100 Hz samples, linear between the logged ``weights_log_period`` samples."""
+    t, ta, X = s["t"], s["t_adaptive"], s["adaptive_state"]
+    out = {}
+    for key in ("W_D", "W_C", "W_G", "W_d"):
+        cols = X[:, controller.state_slices[key]]
+        W = np.stack([np.interp(t, ta, cols[:, j]) for j in range(cols.shape[1])], axis=1)
+        out[key[2:]] = W.reshape(len(t), *controller.state_shapes[key])
+    return out
+
+
+def lyapunov_claims(scenario: Scenario, s: dict, gains_ok: bool) -> tuple[list[Claim], dict,
+                                                                          dict]:
+    c = scenario.controller
+    t = s["t"]
+    q, qd = s["state"][:, :2], s["state"][:, 2:]
+    plant = ly.TruePlant(scenario.subject, scenario.source)
+    traj = ly.Trajectory.along(plant, q, qd, s["F_h"])
+    k_d, K1 = float(c.k_d), np.asarray(c.K1, float)
+    z1 = q - s["q_r"]
+    alpha1 = ly.virtual_control(s["qdot_r"], z1, k_d, K1)
+    z2 = qd - alpha1
+    V1 = ly.blf_values(z1, k_d)
+    V2 = V1 + 0.5 * np.einsum("ni,nij,nj->n", z2, traj.M, z2)
+    lattices, controller = _controller_lattices(scenario, plant.exo)
+    qdd_f, tau_a = _pair(s, "qddot_filtered"), s["tau"]
+    inputs = {"D": np.c_[q, qd, z1], "C": np.c_[q, qd, qdd_f, z1], "G": np.c_[q, qd, z1],
+              "d": np.c_[q, qd, tau_a]}
+    Minv = np.linalg.inv(traj.M)
+    d_target = np.einsum("nij,nj->ni", Minv, tau_a + traj.tau_e - traj.Cqd - traj.G)  # (52)
+    targets = {"D": traj.M.reshape(-1, 4), "C": traj.C.reshape(-1, 4), "G": traj.G,
+               "d": d_target}
+    fits = ly.fit_optimal_weights(lattices, inputs, targets)
+    W_star = {k: f.W for k, f in fits.items()}
+    W_hat = _interpolate_weights(s, controller)
+    f_tilde = _pair(s, "f_hat") - s["f_dis"]
+    Gamma = {n: np.asarray(getattr(c, f"Gamma_{n}"), float) for n in "DCGd"}
+    theta = {n: np.asarray(getattr(c, f"theta_{n}"), float) for n in "DCGd"}
+    terms = ly.v3_terms(V2, W_hat, W_star, {n: np.where(g > 0, g, np.nan)
+                                            for n, g in Gamma.items()}, f_tilde)
+    V3 = terms["V3"]
+    eig = np.linalg.eigvalsh(traj.M)
+    lam_min_M, lam_max_M = float(eig[:, 0].min()), float(eig[:, -1].max())
+    kappa = ly.kappa_terms(c.K1, c.K2, c.K_d, Gamma, theta, lam_max_M)
+    # Unknown bounds of (64), estimated from the signals (ground truth):
+    f_dis = s["f_dis"]
+    f_star = float(np.max(np.linalg.norm(np.gradient(f_dis, t, axis=0), axis=1)))  # ‖ḟ_dis‖
+    f_M_star = float(np.max(np.linalg.norm(f_dis, axis=1)))  # ‖f_dis‖
+    eps_d_star = float(np.max(np.linalg.norm(fits["d"].error, axis=1)))  # ‖ε_d‖ of (52)
+    K_d = np.asarray(c.K_d, float)
+    K_a = K_d[None, :, None] * (np.eye(2)[None] - Minv)  # K_a = K_d(I − M⁻¹) of (59)
+    norm_K_a = float(np.max(np.linalg.norm(K_a, ord=2, axis=(1, 2))))
+    W_ref = ({n: s["adaptive_state"][0, controller.state_slices[f"W_{n}"]].reshape(
+        controller.state_shapes[f"W_{n}"]) for n in "DCGd"}
+        if c.leakage_target == "initial" else {})
+    Z = ly.z_terms(W_star, W_ref, theta, f_star, f_M_star, eps_d_star, norm_K_a,
+                   float(np.max(np.abs(K_d))))
+    k, Zv = kappa["kappa"], Z["Z"]
+    V3dot = np.gradient(V3, t)
+    alpha1dot = np.gradient(alpha1, t, axis=0)
+    eps = (np.einsum("nij,nj->ni", fits["D"].error.reshape(-1, 2, 2), alpha1dot)
+           + np.einsum("nij,nj->ni", fits["C"].error.reshape(-1, 2, 2), alpha1)
+           + fits["G"].error)  # ε of (53)
+    Kr = np.asarray(c.Kr, float)
+    quantities = dict(
+        lambda_min_M=lam_min_M, lambda_max_M=lam_max_M, kappa=kappa, Z=Z,
+        bounds_estimated=dict(
+            f_star=f_star, f_M_star=f_M_star, eps_d_star=eps_d_star, norm_K_a=norm_K_a,
+            how=("f* = max‖ḟ_dis‖ (central differences of the logged f_dis), "
+                 "f_M* = max‖f_dis‖, ε_d* = max‖ε_d‖ of the least-squares fit of (52), "
+                 "‖K_a‖ = max over the run of ‖K_d(I − M⁻¹(q))‖₂ with the true M")),
+        fits={n: f.stats() for n, f in fits.items()},
+        V1_max=float(np.max(V1)), V2_max=float(np.max(V2)), V3_0=float(V3[0]),
+        V3_max=float(np.max(V3)), V3_terms_max={n: float(np.max(v)) for n, v in terms.items()},
+        saturated_fraction=float(np.mean(np.any(
+            np.abs(s["tau_command"] - s["tau"]) > 1e-9, axis=1))))
+    claims = []
+    claims.append(claim("theorem4.kappa", "κ of (63) > 0", "(63)", k, ">", 0.0, "1/s",
+                        "; ".join(f"{n} = {v:.4g}" for n, v in kappa.items() if n != "kappa")))
+    # Fit quality: the W* exist (5), (49)-(52); the residuals are the ε's.
+    for n, label in (("D", "M"), ("C", "C"), ("G", "G")):
+        st = quantities["fits"][n]
+        claims.append(claim(f"fit.{n}", f"W*_{n}ᵀS_{n} reproduces {label} of the true plant on "
+                            f"the visited states (relative RMS of ε_{n})", "(49)-(51), (5)",
+                            st["relative_rms"], "<", FIT_TOLERANCE, "",
+                            f"RMS ε = {st['rms']:.3g}, max |ε| = {st['max_abs']:.3g}, "
+                            f"‖W*‖ = {st['norm_W']:.3g}, {st['samples']} samples"))
+    claims.append(claim("(61).Kr", "Kr,i >= |ε_i(t)| with ε = ε_D α̇1 + ε_C α1 + ε_G "
+                        "(worst joint of max_t |ε_i| / Kr,i)", "(61)",
+                        float(np.max(np.max(np.abs(eps), axis=0) / np.where(Kr > 0, Kr, np.nan)
+                                     )), "<=", 1.0, "",
+                        f"max_t |ε| = {np.round(np.max(np.abs(eps), axis=0), 4).tolist()} N·m, "
+                        f"Kr = {Kr.tolist()} N·m"))
+    if not (np.all(np.isfinite(V3)) and k > 0 and gains_ok):
+        why = ("V3 is undefined (‖z1‖ reached k_d)" if not np.all(np.isfinite(V3))
+               else "κ <= 0 or Theorem 4's gain conditions fail: (62) gives no bound")
+        for id_, eq in (("(62)", "(62)"), ("(66)", "(65)-(66)"), ("omega.z1", "Theorem 4"),
+                        ("omega.z2", "Theorem 4"), ("omega.W", "Theorem 4")):
+            claims.append(not_available(id_, f"{id_} along the run", eq, why))
+        series = dict(t=t, V1=V1, V2=V2, V3=V3, V3dot=V3dot, kappa=k, Z=Zv)
+        return claims, quantities, series
+    # (62), derivative of the logged V3 against the bound.
+    excess = V3dot + k * V3 - Zv
+    worst = int(np.argmax(excess))
+    claims.append(claim("(62)", "V̇3 <= −κV3 + Z at every sample (V̇3 from the logged V3; "
+                        "worst V̇3 + κV3 − Z)", "(62), (63), (64)", excess[worst], "<=", 0.0,
+                        "1/s·rad²", f"worst at t = {t[worst]:.3f} s: V̇3 = {V3dot[worst]:.4g}, "
+                        f"−κV3 + Z = {Zv - k * V3[worst]:.4g}"))
+    comparison = (V3[0] - Zv / k) * np.exp(-k * (t - t[0])) + Zv / k
+    ratio = V3[1:] / comparison[1:]  # = 1 at t = 0 by construction
+    claims.append(claim("(66)", "V3(t) <= (V3(0) − Z/κ)e^{−κt} + Z/κ <= V3(0) + Z/κ "
+                        "(worst V3 / comparison bound)", "(65)-(66)", float(np.max(ratio)),
+                        "<=", 1.0, "", f"V3(0) = {V3[0]:.4g}, Z/κ = {Zv / k:.4g}"))
+    D1 = 2.0 * (V3[0] + Zv / k)
+    quantities["D1"] = float(D1)
+    claims.append(claim("omega.z1", "‖z1(t)‖ <= √D1, D1 = 2(V3(0) + Z/κ)", "(67), Theorem 4",
+                        float(np.max(np.linalg.norm(z1, axis=1))), "<=", np.sqrt(D1), "rad"))
+    claims.append(claim("omega.z2", "|z2,i(t)| <= √(D1/λmin(M))", "(68), Theorem 4",
+                        float(np.max(np.abs(z2))), "<=", np.sqrt(D1 / lam_min_M), "rad/s"))
+    worst_W, worst_tilde, text = 0.0, 0.0, []
+    for n in "DCGd":
+        bound = np.sqrt(D1 * Gamma[n])  # √(D1/λmin(Γ_i⁻¹)), Γ_i⁻¹ = I/Γ_i
+        hat = np.max(ly.block_norms(n, W_hat[n]), axis=0) / bound
+        tilde = np.max(ly.block_norms(n, W_hat[n] - W_star[n][None]), axis=0) / bound
+        worst_W, worst_tilde = max(worst_W, hat.max()), max(worst_tilde, tilde.max())
+        text.append(f"{n}: ‖Ŵ‖/bound {hat.max():.3g}, ‖W̃‖/bound {tilde.max():.3g}")
+    claims.append(claim("omega.W", "‖Ŵ_i(t)‖ <= √(D1/λmin(Γ_i⁻¹)) for every network and "
+                        "joint (worst ratio; as printed in Theorem 4)", "Theorem 4",
+                        worst_W, "<=", 1.0, "", "; ".join(text)))
+    claims.append(claim("omega.W_tilde", "‖W̃_i(t)‖ <= √(D1/λmin(Γ_i⁻¹)) (what (54), (66) "
+                        "bound; worst ratio)", "(54), (66)", worst_tilde, "<=", 1.0, ""))
+    series = dict(t=t, V1=V1, V2=V2, V3=V3, V3dot=V3dot, kappa=k, Z=Zv, comparison=comparison)
+    return claims, quantities, series
+
+
+# -- Theorem 3 --------------------------------------------------------------------------------
+
+#: The 2 % settling tolerance of ``ReshapingConfig.settling_time`` and the fine tolerance.
+SETTLE_TOLERANCE, FINE_TOLERANCE = 0.02, 1e-4
+#: "The residual decays": by at least this factor from the latch to the window's end.
+RESIDUAL_DECAY = 0.1
+
+
+def pdnn_claims(scenario: Scenario, s: dict) -> tuple[list[Claim], dict, dict]:
+    """Theorem 3 on every latched window: gap and residual of the PDNN (27).
+
+    The latch time t_i is the log sample *before* the gap's jump (a log sample records the
+    state before the update event at the same time; the gap one sample later equals the
+    exact network's value after one sample). ρ is the theorem's constant for the scaled
+    H of the reshaper: with no bound active P_Ω(v − (Hv + μ)) − v = −H(v − v*), so the
+    largest ρ valid for every v is σ_min(H)². Its rate λρ is a guarantee (a lower bound);
+    the exact linear rate λ·min Re eig((I + Hᵀ)H) is reported beside it.
+    """
+    from drake_exo import reshaping_qp as rq
+    from drake_exo.results import latch_times
+
+    cfg = scenario.reshaping
+    t, gap, res = s["t"], s["gap"][:, 0], s["residual"][:, 0]
+    qp = rq.ScaledReshapingQp(cfg.num_waypoints, cfg.alpha)
+    lam = qp.lambda_for(cfg.settling_time)
+    rho = float(np.linalg.svd(qp.H, compute_uv=False)[-1] ** 2)
+    linear_rate = lam * rq.rate_spread(qp.H)[1]
+    t_fine = rq.settling_units(cfg.num_waypoints, qp.beta, FINE_TOLERANCE) / lam
+    jumps = np.searchsorted(t, latch_times(t, gap) - 1e-9)
+    windows = []
+    for j, k in enumerate(jumps):
+        t_i = t[k - 1] if k > 0 else t[k]
+        end = min(t[jumps[j + 1] - 1] if j + 1 < len(jumps) else np.inf, t_i + cfg.window,
+                  t[-1])
+        idx = np.flatnonzero((t > t_i + 1e-9) & (t <= end + 1e-9) & (gap > 0))
+        if len(idx) < 2:
+            continue
+        tt, gg, rr = t[idx] - t_i, gap[idx], res[idx]
+        settled = tt > cfg.settling_time + 1e-6
+        fine = tt > t_fine + 1e-6
+        fit = gg > 1e-12
+        slope = np.polyfit(tt[fit], np.log(gg[fit]), 1)[0] if fit.sum() > 2 else np.nan
+        windows.append(dict(
+            t_i=float(t_i), length=float(tt[-1]),
+            gap_after_settling=float(gg[settled].max()) if settled.any() else None,
+            gap_at_settling_time=float(np.interp(cfg.settling_time, tt, gg)),
+            gap_after_fine=float(gg[fine].max()) if fine.any() else None,
+            gap_end=float(gg[-1]), residual_start=float(rr[0]),
+            residual_end=float(np.median(rr[-5:])), rate=float(-slope)))
+    quantities = dict(lambda_=lam, rho=rho, lambda_rho=lam * rho, linear_rate=linear_rate,
+                      fine_time=t_fine, settling_time=cfg.settling_time, windows=windows)
+    series = dict(t=t, gap=gap, residual=res, windows=windows, lambda_rho=lam * rho,
+                  linear_rate=linear_rate, settling_time=cfg.settling_time, fine_time=t_fine)
+    title = "Theorem 3"
+    if not windows:
+        why = "no window was latched in this run" if cfg.enabled else "reshaping disabled"
+        return [not_available(f"theorem3.{n}", f"PDNN {n}", title, why)
+                for n in ("settle", "fine", "residual", "rate")], quantities, series
+
+    def worst(key, fn=max):
+        vals = [(w[key], w["t_i"]) for w in windows if w[key] is not None]
+        return fn(vals) if vals else (None, None)
+
+    claims = []
+    g, ti = worst("gap_after_settling")
+    claims.append(claim("theorem3.settle", f"gap to the exact QP optimum < 2 % for t > t_i + "
+                        f"settling_time ({cfg.settling_time} s), every window (worst)",
+                        "Theorem 3, (27); ReshapingConfig.settling_time", g, "<=",
+                        SETTLE_TOLERANCE, "", f"worst window t_i = {ti} s; "
+                        f"{len(windows)} windows") if g is not None else not_available(
+        "theorem3.settle", "gap < 2 % after the settling time", title,
+        "no window lasted past its settling time"))
+    g, ti = worst("gap_after_fine")
+    claims.append(claim("theorem3.fine", f"gap < 1e-4 for t > t_i + {t_fine:.3f} s (when the "
+                        f"exact network (27) is below 1e-4), windows lasting that long",
+                        "Theorem 3, (27)", g, "<=", FINE_TOLERANCE, "",
+                        f"worst window t_i = {ti} s") if g is not None else not_available(
+        "theorem3.fine", "gap < 1e-4 once the window lasts", title,
+        f"no window lasted {t_fine:.3f} s (relatched or ended first)"))
+    ratios = [(w["residual_end"] / w["residual_start"], w["t_i"]) for w in windows
+              if w["residual_start"] > 0]
+    r, ti = max(ratios) if ratios else (None, None)
+    claims.append(claim("theorem3.residual", "PDNN residual ‖P_Ω(v − (Hv + μ)) − v‖ decays: "
+                        f"r(end of window) / r(t_i) <= {RESIDUAL_DECAY} (worst window)",
+                        "Theorem 3, (25)", r, "<=", RESIDUAL_DECAY, "",
+                        f"worst window t_i = {ti} s"))
+    rate, ti = worst("rate", min)
+    claims.append(claim("theorem3.rate", "measured exponential decay rate of the gap >= λρ, "
+                        "ρ = σ_min(H)² (slowest window)", "Theorem 3", rate, ">=", lam * rho,
+                        "1/s", f"λ = {lam:.4g} 1/s, ρ = {rho:.3g}; exact linear rate "
+                        f"λ·min Re eig((I+Hᵀ)H) = {linear_rate:.4g} 1/s; window t_i = {ti} s"))
+    return claims, quantities, series
+
+
+# -- consistency -----------------------------------------------------------------------------
+
+def consistency_claims(scenario: Scenario, s: dict) -> list[Claim]:
+    """The controller's own diagnostics against (30), (32) recomputed from the signals."""
+    k_d = float(scenario.controller.k_d)
+    z1 = s["state"][:, :2] - s["q_r"]
+    err_z1 = float(np.max(np.abs(_pair(s, "z1") - z1)))
+    V1 = ly.blf_values(z1, k_d)
+    finite = np.isfinite(V1)
+    err_V1 = float(np.max(np.abs(_diag(s, "V1")[finite] - V1[finite])
+                          / np.maximum(1.0, np.abs(V1[finite])))) if finite.any() else np.nan
+    return [
+        claim("consistency.z1", "controller's logged z1 equals q − q_r* of the signals",
+              "(30)", err_z1, "<=", 1e-9, "rad"),
+        claim("consistency.V1", "controller's logged V1 equals (32) recomputed", "(32)",
+              err_V1 if finite.all() else np.inf, "<=", 1e-9, "rad²"),
+    ]
+
+
+def verify(scenario: Scenario, signals: dict) -> Verification:
+    """All claims on one run's scenario and signals (see the module docstring)."""
+    claims, series = [], {}
+    barrier, b = barrier_claims(scenario, signals)
+    claims += barrier
+    gains = gain_claims(scenario)
+    claims += gains
+    gains_ok = all(c.status == "pass" for c in gains)
+    lyap, quantities, series["lyapunov"] = lyapunov_claims(scenario, signals, gains_ok)
+    claims += lyap
+    pdnn, quantities["pdnn"], series["pdnn"] = pdnn_claims(scenario, signals)
+    claims += pdnn
+    claims += consistency_claims(scenario, signals)
+    quantities["barrier"] = {k: v for k, v in b.items() if k in ("k_d", "Y0", "k_a")}
+    series["barrier"] = dict(t=signals["t"], z1_norm=b["z1_norm"], k_d=b["k_d"])
+    return Verification(claims=claims, quantities=quantities, series=series)
+
+
+def run_verification(results: Path, out: Path | None = None, plots: bool = True) -> int:
+    """Verifies a results folder; writes OUT/verification.json, verification.md and plots
+    (default OUT = RESULTS/verification). Returns 0 if every claim passes, else 1."""
+    results = Path(results)
+    out = results / "verification" if out is None else Path(out)
+    scenario, signals = load_results(results)
+    v = verify(scenario, signals)
+    write_report(v, results, out, plots=plots)
+    failed = [c for c in v.claims if c.status == "fail"]
+    for c in failed:
+        print(f"FAILED {c.id}: {c.statement}: {c.measured!r} {c.relation} {c.bound!r} "
+              f"({c.equation}) {c.detail}")
+    print(f"{len(v.claims) - len(failed)}/{len(v.claims)} claims hold or are n/a; "
+          f"report in {out}")
+    return 0 if v.passed else 1
+
+
+def to_json(v: Verification, results: Path) -> str:
+    """verification.json text."""
+    def clean(x):
+        if isinstance(x, dict):
+            return {k: clean(y) for k, y in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [clean(y) for y in x]
+        if isinstance(x, (np.floating, float)):
+            return float(x) if np.isfinite(x) else None
+        if isinstance(x, np.integer):
+            return int(x)
+        return x
+
+    return json.dumps(clean(dict(results=str(results), passed=v.passed,
+                                 claims=[c.as_dict() for c in v.claims],
+                                 quantities=v.quantities)), indent=2, allow_nan=False)
+
+
+# -- report ----------------------------------------------------------------------------------
+
+def _fmt(x) -> str:
+    if x is None:
+        return "—"
+    return f"{x:.4g}"
+
+
+def to_markdown(v: Verification, results: Path) -> str:
+    """verification.md: one table row per claim, then the constants of (63)-(64)."""
+    q = v.quantities
+    lines = [f"# Verification of {results}", "",
+             f"**{'PASS' if v.passed else 'FAIL'}**: "
+             f"{sum(c.status == 'pass' for c in v.claims)} pass, "
+             f"{sum(c.status == 'fail' for c in v.claims)} fail, "
+             f"{sum(c.status == 'n/a' for c in v.claims)} n/a.", "",
+             "| claim | status | measured | bound | margin | equation | statement / detail |",
+             "|---|---|---|---|---|---|---|"]
+    for c in v.claims:
+        text = c.statement + (f" — {c.detail}" if c.detail else "")
+        lines.append(f"| `{c.id}` | {c.status.upper()} | {_fmt(c.measured)} {c.unit} | "
+                     f"{c.relation} {_fmt(c.bound)} | {_fmt(c.margin)} | {c.equation} | "
+                     f"{text.replace('|', '/')} |")
+    lines += ["", "## Constants", ""]
+    if "kappa" in q:
+        lines.append("κ (63): " + ", ".join(f"{k} = {_fmt(x)}" for k, x in q["kappa"].items()))
+        lines.append("")
+        lines.append("Z (64): " + ", ".join(f"{k} = {_fmt(x)}" for k, x in q["Z"].items()))
+        lines.append("")
+        b = q["bounds_estimated"]
+        lines.append(f"Unknown bounds of (64), estimated from the signals: {b['how']}: "
+                     f"f* = {_fmt(b['f_star'])}, f_M* = {_fmt(b['f_M_star'])}, "
+                     f"ε_d* = {_fmt(b['eps_d_star'])}, ‖K_a‖ = {_fmt(b['norm_K_a'])}.")
+        lines.append("")
+        lines.append(f"λmin(M) = {_fmt(q['lambda_min_M'])}, λmax(M) = "
+                     f"{_fmt(q['lambda_max_M'])} kg·m² (true plant); V3(0) = "
+                     f"{_fmt(q['V3_0'])}, max V3 = {_fmt(q['V3_max'])}, D1 = "
+                     f"{_fmt(q.get('D1'))}; actuators saturated on "
+                     f"{100 * q['saturated_fraction']:.1f} % of the samples.")
+        lines += ["", "W* fits (ground truth, controller's lattices):", ""]
+        for n, st in q["fits"].items():
+            lines.append(f"- {n}: relative RMS ε {_fmt(st['relative_rms'])}, RMS "
+                         f"{_fmt(st['rms'])}, max {_fmt(st['max_abs'])}, ‖W*‖ "
+                         f"{_fmt(st['norm_W'])} ({st['samples']} samples, {st['nodes']} nodes)")
+    p = q.get("pdnn", {})
+    if p:
+        lines += ["", f"PDNN: λ = {_fmt(p['lambda_'])} 1/s, ρ = σ_min(H)² = {_fmt(p['rho'])}, "
+                  f"λρ = {_fmt(p['lambda_rho'])} 1/s, exact linear rate "
+                  f"{_fmt(p['linear_rate'])} 1/s, 1e-4 time {_fmt(p['fine_time'])} s.", "",
+                  "| t_i [s] | length [s] | gap at T_s | max gap after T_s | max gap after "
+                  "1e-4 time | gap at end | r(end)/r(t_i) | rate [1/s] |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for w in p["windows"]:
+            lines.append(f"| {w['t_i']:.2f} | {w['length']:.2f} | "
+                         f"{_fmt(w['gap_at_settling_time'])} | {_fmt(w['gap_after_settling'])}"
+                         f" | {_fmt(w['gap_after_fine'])} | {_fmt(w['gap_end'])} | "
+                         f"{_fmt(w['residual_end'] / w['residual_start'])} | "
+                         f"{_fmt(w['rate'])} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(v: Verification, out: Path) -> list[Path]:
+    """barrier.png, lyapunov.png, pdnn.png."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    b = v.series["barrier"]
+    fig, ax = plt.subplots(figsize=(7, 3))
+    ax.plot(b["t"], b["z1_norm"], label="‖z1‖")
+    ax.axhline(b["k_d"], color="r", ls="--", label="k_d (32)")
+    ax.set(xlabel="t [s]", ylabel="rad", title="Theorem 5: barrier")
+    ax.legend()
+    fig.tight_layout()
+    paths.append(out / "barrier.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    L = v.series["lyapunov"]
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    for name in ("V1", "V2", "V3"):
+        a1.semilogy(L["t"], np.maximum(L[name], 1e-12), label=name)
+    if "comparison" in L:
+        a1.semilogy(L["t"], L["comparison"], "k--", label="(V3(0) − Z/κ)e^{−κt} + Z/κ")
+    a1.set(ylabel="V", title="Lyapunov functions (32), (38), (54)")
+    a1.legend(fontsize=8)
+    a2.plot(L["t"], L["V3dot"], label="V̇3 (from the logged V3)")
+    if np.isfinite(L["kappa"]) and np.all(np.isfinite(L["V3"])):
+        a2.plot(L["t"], L["Z"] - L["kappa"] * L["V3"], "r--", label="−κV3 + Z (62)")
+        a2.set_ylim(np.nanmin(L["V3dot"]) * 1.5 - 1e-9,
+                    max(np.nanmax(L["V3dot"]), 0.0) * 1.5 + 1e-9)
+    a2.set(xlabel="t [s]", ylabel="1/s")
+    a2.legend(fontsize=8)
+    fig.tight_layout()
+    paths.append(out / "lyapunov.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    P = v.series["pdnn"]
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for w in P["windows"]:
+        sel = (P["t"] > w["t_i"] + 1e-9) & (P["t"] <= w["t_i"] + w["length"] + 1e-9)
+        ax.semilogy(P["t"][sel] - w["t_i"], np.maximum(P["gap"][sel], 1e-12), lw=1,
+                    label=f"gap, t_i = {w['t_i']:.2f} s")
+    tt = np.linspace(0.0, max([w["length"] for w in P["windows"]], default=1.0), 50)
+    ax.semilogy(tt, np.exp(-P["linear_rate"] * tt), "k:", label="e^{−λ·rate(I+Hᵀ)H t}")
+    ax.semilogy(tt, np.exp(-P["lambda_rho"] * tt), "k--", label="e^{−λρt} (Theorem 3)")
+    ax.axhline(SETTLE_TOLERANCE, color="r", lw=0.8)
+    ax.axhline(FINE_TOLERANCE, color="r", lw=0.8)
+    ax.axvline(P["settling_time"], color="g", lw=0.8)
+    ax.axvline(P["fine_time"], color="g", lw=0.8)
+    ax.set(xlabel="t − t_i [s]", ylabel="relative gap", title="Theorem 3: PDNN (27)",
+           ylim=(1e-7, 2))
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    paths.append(out / "pdnn.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    return paths
+
+
+def write_report(v: Verification, results: Path, out: Path, plots: bool = True) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "verification.json").write_text(to_json(v, results))
+    (out / "verification.md").write_text(to_markdown(v, results))
+    if plots:
+        plot(v, out)
