@@ -245,7 +245,8 @@ def lyapunov_claims(scenario: Scenario, s: dict, gains_ok: bool) -> tuple[list[C
     Z = ly.z_terms(W_star, W_ref, theta, f_star, f_M_star, eps_d_star, norm_K_a,
                    float(np.max(np.abs(K_d))))
     k, Zv = kappa["kappa"], Z["Z"]
-    V3dot = np.gradient(V3, t)
+    with np.errstate(invalid="ignore"):  # inf V3 beyond a broken barrier
+        V3dot = np.gradient(V3, t)
     alpha1dot = np.gradient(alpha1, t, axis=0)
     eps = (np.einsum("nij,nj->ni", fits["D"].error.reshape(-1, 2, 2), alpha1dot)
            + np.einsum("nij,nj->ni", fits["C"].error.reshape(-1, 2, 2), alpha1)

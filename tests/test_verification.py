@@ -1,9 +1,10 @@
 """drake_exo.verification on one short simulated run (generated once per session).
 
-The run: subject 1, one 10 N push at 0.3 s (one PDNN window that lasts past the time the
-exact network needs for 1e-4), a small disturbance, integrator accuracy 1e-6 (at the
-default 1e-4 the PDNN state, a few centimetres, is integrated with ~1e-4 absolute error and
-Theorem 3's 1e-4 gap is out of reach; see the report).
+The run: subject 1, one 10 N push at 0.2 s, a small disturbance, 1 s. Its PDNN window is
+cut by the end of the run after ~0.7 s: past the 2 % settling time, short of the 0.875 s the
+exact network needs for 1e-4 (that claim is n/a here and is tested on the exact network's
+own response below). Integrator accuracy 1e-6: at the default 1e-4 the PDNN state, a few
+centimetres, is integrated with ~1e-4 absolute error, and the residual does not decay.
 """
 
 import json
@@ -25,14 +26,15 @@ SCENARIO = textwrap.dedent("""\
     human_force:
       kind: pulses
       pulses:
-        - {onset: 0.3, duration: 0.6, amplitude: [10.0, 0.0], rise_time: 0.2}
+        - {onset: 0.2, duration: 0.6, amplitude: [10.0, 0.0], rise_time: 0.2}
     reshaping:
       relatch_interval: 5.0
+      past_end_policy: run_past
     disturbance:
       amplitude: [0.5, 0.3]
     simulator:
       accuracy: 1.0e-6
-    duration: 1.45
+    duration: 1.0
     """)
 
 
@@ -64,9 +66,10 @@ def test_correct_run_passes(good_verification, good_run):
     assert code == 0, failed
     claims = _claims(report)
     for cid in ("theorem5.barrier", "theorem4.K_d", "theorem4.kappa", "(62)", "(66)",
-                "omega.z1", "omega.W", "theorem3.settle", "theorem3.fine",
-                "theorem3.residual", "theorem3.rate"):
+                "omega.z1", "omega.W", "theorem3.settle", "theorem3.residual",
+                "theorem3.rate"):
         assert claims[cid]["status"] == "pass", claims[cid]
+    assert claims["theorem3.fine"]["status"] == "n/a"  # the window is cut at 1 s
     for name in ("verification.md", "barrier.png", "lyapunov.png", "pdnn.png"):
         assert (good_run / "verification" / name).is_file()
 
@@ -125,3 +128,47 @@ def test_lyapunov_functions_are_consistent(good_run):
     L = v.series["lyapunov"]
     assert np.all(L["V1"] >= 0.5 * v.series["barrier"]["z1_norm"] ** 2 - 1e-15)  # (32) ≥ ½‖z1‖²
     assert np.all(L["V2"] >= L["V1"]) and np.all(L["V3"] >= L["V2"])  # (38), (54)
+
+
+def _exact_pdnn_signals(floor: float = 0.0) -> tuple:
+    """Signals of the exact network (27) (unconstrained, from v = 0, matrix exponential)
+    for one window latched at 0.2 s, sampled at 100 Hz; ``floor`` adds integration-like
+    noise of that relative size to the gap and residual."""
+    import scipy.linalg
+
+    from drake_exo import reshaping_qp as rq
+    from drake_exo.scenario import Scenario
+
+    scenario = Scenario()
+    cfg = scenario.reshaping
+    qp = rq.ScaledReshapingQp(cfg.num_waypoints, cfg.alpha)
+    lam = qp.lambda_for(cfg.settling_time)
+    v_star = qp.kkt_solve(qp.mu(10.0))
+    step = scipy.linalg.expm(-lam * 0.01 * (np.eye(len(qp.H)) + qp.H.T) @ qp.H)
+    t = np.round(np.arange(0.0, 1.5, 0.01), 10)
+    gap, res = np.zeros(len(t)), np.zeros(len(t))
+    e = -v_star
+    rng = np.random.default_rng(0)
+    n = cfg.num_waypoints
+    for k in range(21, 21 + 100):  # latched at t[20] = 0.2 s, window 1 s
+        e = step @ e
+        noise = floor * np.abs(rng.standard_normal(2))
+        gap[k] = np.linalg.norm(e[:n]) / np.linalg.norm(v_star[:n]) + noise[0]
+        res[k] = np.linalg.norm(qp.H @ e) + noise[1] * np.linalg.norm(qp.mu(10.0))
+    return scenario, dict(t=t, gap=gap[:, None], residual=res[:, None])
+
+
+def test_theorem3_claims_on_the_exact_network():
+    from drake_exo.verification import pdnn_claims
+
+    scenario, s = _exact_pdnn_signals()
+    claims = {c.id: c for c in pdnn_claims(scenario, s)[0]}
+    assert all(c.status == "pass" for c in claims.values()), claims
+    assert claims["theorem3.fine"].measured < 1e-4
+    # The measured rate is the exact linear rate of (27), far above the guarantee λρ.
+    assert claims["theorem3.rate"].measured > 100 * claims["theorem3.rate"].bound
+    # A 1e-3 floor (what accuracy 1e-4 gives) breaks the 1e-4 and residual claims.
+    scenario, s = _exact_pdnn_signals(floor=1e-3)
+    claims = {c.id: c for c in pdnn_claims(scenario, s)[0]}
+    assert claims["theorem3.fine"].status == "fail"
+    assert claims["theorem3.settle"].status == "pass"
