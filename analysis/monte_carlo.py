@@ -38,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
                         disturbance_amplitude=args.disturbance, pulse_onset=tuple(args.onset),
                         pulse_force=tuple(args.force),
                         initial_error_fraction=args.initial_error,
-                        extra_overrides=tuple(args.overrides))
+                        extra_overrides=(*d.extra_overrides, *args.overrides))
     run_campaign(spec, args.out, workers=args.workers)
     print((args.out / "campaign.md").read_text())
     return 0

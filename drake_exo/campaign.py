@@ -50,8 +50,9 @@ class CampaignSpec:
     pulse_rise_time: float = 0.3
     #: Largest ‖z1(0)‖ as a fraction of k_d.
     initial_error_fraction: float = 0.3
-    #: Extra overrides applied to every run (e.g. "reshaping.past_end_policy=run_past").
-    extra_overrides: tuple[str, ...] = ()
+    #: Overrides applied to every run; by default windows that the short horizon cuts are
+    #: still latched (so Theorem 3 is checked on them).
+    extra_overrides: tuple[str, ...] = ("reshaping.past_end_policy=run_past",)
 
 
 def sample_overrides(spec: CampaignSpec, k_d: float, rng: np.random.Generator) -> list[str]:
