@@ -88,8 +88,10 @@ def summarize(result: RunResult) -> dict:
 
 def latch_times(t: np.ndarray, gap: np.ndarray) -> np.ndarray:
     """Times at which a window was latched: the gap restarts at 1 (v = 0 is no deformation,
-    so ‖x̃ − x̃*‖ / ‖x̃* − x_d‖ = 1) from a settled value."""
-    jumps = np.flatnonzero((gap[1:] > 0.5) & (gap[1:] - gap[:-1] > 0.25)) + 1
+    so ‖x̃ − x̃*‖ / ‖x̃* − x_d‖ = 1) from a settled value. Latches and logging share the
+    check grid and the logger samples before the latch's update, so the jump shows one
+    sample after t_i: t_i is the sample before it."""
+    jumps = np.flatnonzero((gap[1:] > 0.5) & (gap[1:] - gap[:-1] > 0.25))
     return t[jumps]
 
 
