@@ -136,6 +136,9 @@ class ControllerConfig:
     #: Lattice geometry in scaled units (see the class docstring).
     rbf_centre_fraction: float = 0.5
     rbf_width: float = 1.0
+    #: Lattice points along each joint-angle input q of every network (the other inputs
+    #: keep 2): 2 gives Table II's 64 / 256 nodes, 1 a quarter, 4 four times (benchmarks).
+    rbf_centres_q: int = 2
     #: Ranges of the network inputs: ±qdot_max [rad/s], ±qddot_max [rad/s²].
     qdot_max: list[float] = dataclasses.field(default_factory=lambda: [2.0, 2.0])
     qddot_max: list[float] = dataclasses.field(default_factory=lambda: [5.0, 5.0])
@@ -194,6 +197,9 @@ def validate_gains(config: ControllerConfig, source: str = "<controller>") -> No
     if not (np.isfinite(config.rbf_centre_fraction) and config.rbf_centre_fraction >= 0):
         raise ConfigError(source, "controller.rbf_centre_fraction",
                           f"needs >= 0, got {config.rbf_centre_fraction!r}")
+    if not (isinstance(config.rbf_centres_q, int) and config.rbf_centres_q >= 1):
+        raise ConfigError(source, "controller.rbf_centres_q",
+                          f"needs an integer >= 1, got {config.rbf_centres_q!r}")
     if config.fit_samples < 1:
         raise ConfigError(source, "controller.fit_samples",
                           f"needs >= 1, got {config.fit_samples!r}")
@@ -332,15 +338,17 @@ class BLFAdaptiveController(LeafSystem):
         self.oracle = c.observer_error == "oracle"
         kd = np.full(_N, self.k_d)
         qd_max, qdd_max = np.asarray(c.qdot_max, float), np.asarray(c.qddot_max, float)
-        lattice = dict(centres_per_dim=2, centre_fraction=c.rbf_centre_fraction,
-                       width=c.rbf_width)
+        lattice = dict(centre_fraction=c.rbf_centre_fraction, width=c.rbf_width)
+        p_q = c.rbf_centres_q
         #: Z_D = Z_G = [q, q̇, z1], Z_C = [q, q̇, q̈_f, z1], Z_d = [q, q̇, τ_a] (Sec. V).
         self.lattice_DG = RBFLattice(np.r_[q_lo, -qd_max, -kd], np.r_[q_hi, qd_max, kd],
-                                     **lattice)
+                                     [p_q, p_q, 2, 2, 2, 2], **lattice)
         self.lattice_C = RBFLattice(np.r_[q_lo, -qd_max, -qdd_max, -kd],
-                                    np.r_[q_hi, qd_max, qdd_max, kd], **lattice)
+                                    np.r_[q_hi, qd_max, qdd_max, kd],
+                                    [p_q, p_q, 2, 2, 2, 2, 2, 2], **lattice)
         self.lattice_d = RBFLattice(np.r_[q_lo, -qd_max, -self.effort_limits],
-                                    np.r_[q_hi, qd_max, self.effort_limits], **lattice)
+                                    np.r_[q_hi, qd_max, self.effort_limits],
+                                    [p_q, p_q, 2, 2, 2, 2], **lattice)
         l_DG, l_C, l_d = self.lattice_DG.size, self.lattice_C.size, self.lattice_d.size
 
         shapes = {"W_D": (l_DG, _N * _N), "W_C": (l_C, _N * _N), "W_G": (l_DG, _N),
@@ -371,8 +379,16 @@ class BLFAdaptiveController(LeafSystem):
                        for k in ("D", "C", "G", "d")}
         for k in ("D", "C"):  # per column of the (l, n·n) layout
             self._gains[k] = tuple(np.repeat(g, _N) for g in self._gains[k])
-        self._xdot = np.zeros(start)
-        self._Z_DG, self._Z_C, self._Z_d = np.zeros(6), np.zeros(8), np.zeros(6)
+        # The flat form of (45)-(48) (blf.adapt_all): −Γθ per weight entry, and the prior.
+        weights = ("W_D", "W_C", "W_G", "W_d")
+        self._n_weights = self.state_slices["W_d"].stop
+        self._leak = np.concatenate([
+            np.broadcast_to(-(self._gains[k[2:]][0] * self._gains[k[2:]][1]),
+                            shapes[k]).ravel() for k in weights])
+        self._W_ref_flat = (None if c.leakage_target != "initial"
+                            else x0[:self._n_weights].copy())
+        self._sign_width = float(c.sign_width)
+        self._use_observer = bool(c.observer)
 
         state_index = self.DeclareContinuousState(BasicVector(x0))
         self._state_port = self.DeclareVectorInputPort("state", 2 * _N)
@@ -402,31 +418,25 @@ class BLFAdaptiveController(LeafSystem):
                  tau_e) -> None:
         sl, sh = self.state_slices, self.state_shapes
         q, qd = y[:_N], y[_N:]
-        z1, z1dot = q - q_r, qd - qdot_r
-        alpha1 = blf.virtual_control(qdot_r, z1, self.k_d, self.K1)
-        alpha1dot = blf.virtual_control_derivative(qddot_r, z1, z1dot, self.k_d, self.K1)
-        z2 = qd - alpha1
+        z1, z1dot, alpha1, alpha1dot, z2, csc2 = blf.tracking_terms(
+            q, qd, q_r, qdot_r, qddot_r, self.k_d, self.K1)
         qdd_f = (qd - x[sl["v_f"]]) / self.T_f
-        Z_DG, Z_C, Z_d = self._Z_DG, self._Z_C, self._Z_d
-        Z_DG[:_N], Z_DG[_N:2 * _N], Z_DG[2 * _N:] = q, qd, z1
-        Z_C[:2 * _N], Z_C[2 * _N:3 * _N], Z_C[3 * _N:] = y, qdd_f, z1
-        S_DG = self.lattice_DG.features(Z_DG)
-        S_C = self.lattice_C.features(Z_C)
-        M_hat = (S_DG @ x[sl["W_D"]].reshape(sh["W_D"])).reshape(_N, _N)
-        C_hat = (S_C @ x[sl["W_C"]].reshape(sh["W_C"])).reshape(_N, _N)
-        G_hat = S_DG @ x[sl["W_G"]].reshape(sh["W_G"])
-        f_hat = (blf.observer_output(x[sl["z_hat"]], qd, self.K_d) if self.config.observer
+        S_DG = self.lattice_DG.features(np.concatenate((y, z1)))   # Z_D = Z_G = [q, q̇, z1]
+        S_C = self.lattice_C.features(np.concatenate((y, qdd_f, z1)))  # [q, q̇, q̈_f, z1]
+        M_hat = (S_DG @ x[sl["W_D"]].reshape(sh["W_D"])).reshape(_N, _N)   # (49)
+        C_hat = (S_C @ x[sl["W_C"]].reshape(sh["W_C"])).reshape(_N, _N)    # (50)
+        G_hat = S_DG @ x[sl["W_G"]].reshape(sh["W_G"])                      # (51)
+        f_hat = (blf.observer_output(x[sl["z_hat"]], qd, self.K_d) if self._use_observer
                  else np.zeros(_N))
-        tau = blf.control_law(z1, z2, self.k_d, self.K2, self.Kr, M_hat, C_hat, G_hat,
-                              alpha1, alpha1dot, f_hat, tau_e, self.config.sign_width)
+        tau = blf.control_torque(z1, z2, csc2, self.K2, self.Kr, M_hat, C_hat, G_hat,
+                                 alpha1, alpha1dot, f_hat, tau_e, self._sign_width)
         tau_a = np.minimum(np.maximum(tau, -self.effort_limits), self.effort_limits)
-        Z_d[:2 * _N], Z_d[2 * _N:] = y, tau_a
-        S_d = self.lattice_d.features(Z_d)
+        S_d = self.lattice_d.features(np.concatenate((y, tau_a)))  # Z_d = [q, q̇, τ_a]
         v.z1, v.z1dot, v.z2, v.alpha1, v.alpha1dot, v.qdd_f = z1, z1dot, z2, alpha1, \
             alpha1dot, qdd_f
         v.S_DG, v.S_C, v.S_d, v.M_hat, v.C_hat, v.G_hat = S_DG, S_C, S_d, M_hat, C_hat, G_hat
         v.f_hat, v.tau, v.tau_applied, v.tau_e, v.qdot, v.x = f_hat, tau, tau_a, tau_e, qd, x
-        v.Wd_S = S_d @ x[sl["W_d"]].reshape(sh["W_d"])
+        v.Wd_S = S_d @ x[sl["W_d"]].reshape(sh["W_d"])                      # (52)
         v.residual = x[sl["u_f"]] - M_hat @ qdd_f - C_hat @ qd - G_hat
 
     def _inputs(self, context):
@@ -455,27 +465,28 @@ class BLFAdaptiveController(LeafSystem):
 
     def DoCalcTimeDerivatives(self, context, derivatives) -> None:
         v = self._cache.Eval(context)
-        sl, sh, xdot, x, W_ref = self.state_slices, self.state_shapes, self._xdot, v.x, \
-            self._W_ref
-        (g_D, t_D), (g_C, t_C), (g_G, t_G), (g_d, t_d) = (self._gains[k] for k in "DCGd")
-        xdot[sl["W_D"]] = blf.adapt_D(v.S_DG, v.alpha1dot, v.z2, x[sl["W_D"]].reshape(
-            sh["W_D"]), g_D, t_D, W_ref["W_D"]).ravel()
-        xdot[sl["W_C"]] = blf.adapt_C(v.S_C, v.alpha1, v.z2, x[sl["W_C"]].reshape(
-            sh["W_C"]), g_C, t_C, W_ref["W_C"]).ravel()
-        xdot[sl["W_G"]] = blf.adapt_G(v.S_DG, v.z2, x[sl["W_G"]].reshape(sh["W_G"]),
-                                      g_G, t_G, W_ref["W_G"]).ravel()
-        if self.config.observer:
+        sl, sh, x = self.state_slices, self.state_shapes, v.x
+        (g_D, _), (g_C, _), (g_G, _), (g_d, _) = (self._gains[k] for k in "DCGd")
+        out = derivatives.get_mutable_vector().get_mutable_value()
+        nw = self._n_weights
+        z2 = v.z2
+        blocks = [
+            (sl["W_D"].start, sh["W_D"], v.S_DG, g_D * np.outer(z2, v.alpha1dot).ravel()),
+            (sl["W_C"].start, sh["W_C"], v.S_C, g_C * np.outer(z2, v.alpha1).ravel()),
+            (sl["W_G"].start, sh["W_G"], v.S_DG, g_G * z2)]
+        if self._use_observer:
             f_dis = self._f_dis.Eval(context) if self.oracle else v.residual
-            xdot[sl["W_d"]] = blf.adapt_d(v.S_d, v.f_hat - f_dis, x[sl["W_d"]].reshape(
-                sh["W_d"]), self.K_d, g_d, t_d, W_ref["W_d"]).ravel()
-            xdot[sl["z_hat"]] = blf.observer_derivative(x[sl["z_hat"]], v.qdot, v.Wd_S,
-                                                        self.K_d)
+            blocks.append((sl["W_d"].start, sh["W_d"], v.S_d,
+                           g_d * (self.K_d * (v.f_hat - f_dis))))
+        blf.adapt_all(out[:nw], x[:nw], self._W_ref_flat, self._leak, blocks)  # (45)-(48)
+        if self._use_observer:
+            out[sl["z_hat"]] = blf.observer_derivative(x[sl["z_hat"]], v.qdot, v.Wd_S,
+                                                       self.K_d)  # (44)
         else:
-            xdot[sl["W_d"]] = 0.0
-            xdot[sl["z_hat"]] = 0.0
-        xdot[sl["v_f"]] = v.qdd_f
-        xdot[sl["u_f"]] = (v.tau_applied + v.tau_e - x[sl["u_f"]]) / self.T_f
-        derivatives.get_mutable_vector().SetFromVector(xdot)
+            out[sl["W_d"]] = 0.0
+            out[sl["z_hat"]] = 0.0
+        out[sl["v_f"]] = v.qdd_f
+        out[sl["u_f"]] = (v.tau_applied + v.tau_e - x[sl["u_f"]]) / self.T_f
 
     def _initialize(self, context, state) -> EventStatus:
         sl = self.state_slices

@@ -24,6 +24,8 @@ K_a = K_d(I − M⁻¹) (up to the sign convention of ε_d). This module impleme
 consistent form: ẑ is the state, f̂ = ẑ − K_d q̇.
 """
 
+import math
+
 import numpy as np
 
 __all__ = [
@@ -33,6 +35,7 @@ __all__ = [
     "adapt_C",
     "adapt_D",
     "adapt_G",
+    "adapt_all",
     "adapt_d",
     "barrier_ratio",
     "blf_derivative",
@@ -40,9 +43,11 @@ __all__ = [
     "blf_value",
     "check_initial_barrier",
     "control_law",
+    "control_torque",
     "observer_derivative",
     "observer_output",
     "smooth_sign",
+    "tracking_terms",
     "virtual_control",
     "virtual_control_derivative",
 ]
@@ -123,8 +128,42 @@ def control_law(z1: np.ndarray, z2: np.ndarray, k_d: float, K2: np.ndarray, Kr: 
     M̂ = Ŵ_DᵀS_D, Ĉ = Ŵ_CᵀS_C (n × n) and Ĝ = Ŵ_GᵀS_G (n,) are the network outputs.
     """
     csc2 = 1.0 / np.sin(_u(z1, k_d)) ** 2
-    return (-csc2 * z1 - K2 * z2 + M_hat @ alpha1dot + C_hat @ alpha1 + G_hat
-            - Kr * smooth_sign(z2, sign_width) + f_hat - tau_e)
+    return control_torque(z1, z2, csc2, K2, Kr, M_hat, C_hat, G_hat, alpha1, alpha1dot,
+                          f_hat, tau_e, sign_width)
+
+
+def control_torque(z1: np.ndarray, z2: np.ndarray, csc2: float, K2: np.ndarray,
+                   Kr: np.ndarray, M_hat: np.ndarray, C_hat: np.ndarray, G_hat: np.ndarray,
+                   alpha1: np.ndarray, alpha1dot: np.ndarray, f_hat: np.ndarray,
+                   tau_e: np.ndarray, sign_width: float) -> np.ndarray:
+    """τ of (43) given csc²(u) (see ``tracking_terms``), otherwise as ``control_law``."""
+    tau = M_hat @ alpha1dot
+    tau += C_hat @ alpha1
+    tau += G_hat - csc2 * z1 - K2 * z2 - Kr * smooth_sign(z2, sign_width) + f_hat - tau_e
+    return tau
+
+
+def tracking_terms(q: np.ndarray, qdot: np.ndarray, q_r: np.ndarray, qdot_r: np.ndarray,
+                   qddot_r: np.ndarray, k_d: float, K1: np.ndarray):
+    """(z1, ż1, α1, α̇1, z2, csc²(u)) of (30), (31), (35), (36) and (43) in one pass.
+
+    The same values as ``virtual_control``, ``virtual_control_derivative`` and the csc² of
+    ``control_law`` (tests compare them), with one sine and cosine of u for all: the
+    controller evaluates this at every derivative evaluation.
+    """
+    z1 = q - q_r
+    z1dot = qdot - qdot_r
+    kd2 = k_d * k_d
+    s = min(float(z1 @ z1) / kd2, BARRIER_CAP)
+    u = 0.5 * math.pi * (1.0 - s)
+    su, cu = math.sin(u), math.cos(u)
+    su2 = su * su
+    udot = -math.pi * float(z1 @ z1dot) / kd2
+    K1z1 = K1 * z1
+    alpha1 = qdot_r - su2 * K1z1                                          # (35)-(36)
+    alpha1dot = qddot_r - su2 * (K1 * z1dot) - (2.0 * su * cu * udot) * K1z1
+    z2 = qdot - alpha1                                                    # (31)
+    return z1, z1dot, alpha1, alpha1dot, z2, 1.0 / su2
 
 
 def observer_output(z_hat: np.ndarray, qdot: np.ndarray, K_d: np.ndarray) -> np.ndarray:
@@ -178,6 +217,26 @@ def adapt_d(S_d: np.ndarray, f_tilde: np.ndarray, W_d: np.ndarray, K_d: np.ndarr
     """Ŵ̇_dk = −Γ_dk(K_d S_d f̃_k + θ_dk Ŵ_dk) (48); ``f_tilde`` is f̃ = f̂ − f_dis or its
     measurable surrogate."""
     return _law(S_d, K_d * f_tilde, W_d, Gamma, theta, W_ref)
+
+
+def adapt_all(out: np.ndarray, W: np.ndarray, W_ref: np.ndarray | None, leak: np.ndarray,
+              blocks) -> np.ndarray:
+    """(45)-(48) for every network at once, on the flat weight vector ``W`` (the column
+    layouts of the module docstring, concatenated), written into ``out`` (same shape).
+
+    ``leak`` holds −Γθ per entry (the σ-modification terms); ``blocks`` is a sequence of
+    (start, (l, k), S, g) with S the features (l,) and g = Γ ∘ v per column (k,), v being
+    z2 ⊗ α̇1 (45), z2 ⊗ α1 (46), z2 (47) or K_d f̃ (48). Equals the adapt_* functions on
+    each block (tests compare them).
+    """
+    if W_ref is None:
+        np.multiply(W, leak, out=out)
+    else:
+        np.multiply(W - W_ref, leak, out=out)
+    for start, shape, S, g in blocks:
+        block = out[start:start + shape[0] * shape[1]].reshape(shape)
+        block -= S[:, None] * g[None, :]
+    return out
 
 
 def check_initial_barrier(q0: np.ndarray, q_r0: np.ndarray, k_d: float) -> float:

@@ -68,6 +68,11 @@ class DesiredTrajectory:
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(x_d*, ẋ_d*, ẍ_d*) at time t [s]."""
+        values = self.values(t)
+        return values[0], values[1], values[2]
+
+    def values(self, t: float) -> np.ndarray:
+        """Rows x_d*, ẋ_d*, ẍ_d* at time t [s], shape (3, 2) (a new array)."""
         w = self.omega
         s, ds, dds = _quintic_ramp(t, self.ramp_time)
         values = np.empty((3, 2))
@@ -80,7 +85,7 @@ class DesiredTrajectory:
             values[0, i] = start + s * osc
             values[1, i] = s * dosc + ds * osc
             values[2, i] = s * ddosc + 2.0 * ds * dosc + dds * osc
-        return values[0], values[1], values[2]
+        return values
 
     def sample(self, times: np.ndarray) -> np.ndarray:
         """x_d* at each of ``times``, shape (len(times), 2)."""

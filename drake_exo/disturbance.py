@@ -61,8 +61,11 @@ class DisturbanceSource(LeafSystem):
         self._omega = 2.0 * math.pi * config.frequency
         self._terms = tuple((float(b), float(a), float(p)) for b, a, p in
                             zip(config.bias, config.amplitude, config.phase, strict=True))
-        self.DeclareVectorOutputPort("f_dis", 2, self._calc,
-                                     prerequisites_of_calc={self.time_ticket()})
+        # A disturbance without a sinusoid is constant: declared so, Drake computes it once.
+        constant = all(a == 0.0 for _, a, _ in self._terms)
+        self.DeclareVectorOutputPort(
+            "f_dis", 2, self._calc,
+            prerequisites_of_calc={self.nothing_ticket() if constant else self.time_ticket()})
 
     def _calc(self, context, output: BasicVector) -> None:
         wt = self._omega * context.get_time()

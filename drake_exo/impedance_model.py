@@ -8,7 +8,8 @@ At rest under a constant push it sits at x_d + K⁻¹F_h.
 import dataclasses
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from drake_exo.config_io import ConfigError, check_positive
 
@@ -59,6 +60,12 @@ class ImpedanceModel(LeafSystem):
         self._f_h = self.DeclareVectorInputPort("F_h", 2)
         if self._enabled:
             state = {self.xc_ticket()}
+            # ẍ_r of (8), computed once per context: the xddot_r output and the time
+            # derivatives share it.
+            self._acc = self.DeclareCacheEntry(
+                "xddot_r", ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(2)),
+                                         calc=self._calc_acceleration),
+                {self.xc_ticket(), self.all_input_ports_ticket()})
             self.DeclareVectorOutputPort(
                 "x_r", 2, lambda c, o: o.SetFromVector(self._state(c)[:2]),
                 prerequisites_of_calc=state)
@@ -66,8 +73,8 @@ class ImpedanceModel(LeafSystem):
                 "xdot_r", 2, lambda c, o: o.SetFromVector(self._state(c)[2:]),
                 prerequisites_of_calc=state)
             self.DeclareVectorOutputPort(
-                "xddot_r", 2, lambda c, o: o.SetFromVector(self._acceleration(c)),
-                prerequisites_of_calc={self.xc_ticket(), self.all_input_ports_ticket()})
+                "xddot_r", 2, lambda c, o: o.SetFromVector(self._acc.Eval(c)),
+                prerequisites_of_calc={self._acc.ticket()})
         else:
             for name, port in (("x_r", self._x_d), ("xdot_r", self._xdot_d),
                                ("xddot_r", self._xddot_d)):
@@ -77,7 +84,8 @@ class ImpedanceModel(LeafSystem):
 
     @staticmethod
     def _state(context) -> np.ndarray:
-        return context.get_continuous_state_vector().CopyToVector()
+        """[x_r; ẋ_r], a read-only view of the context's state."""
+        return context.get_continuous_state_vector().get_value()
 
     def _acceleration(self, context) -> np.ndarray:
         """ẍ_r = ẍ_d + M⁻¹(F_h − D(ẋ_r − ẋ_d) − K(x_r − x_d)), from (8)."""
@@ -86,10 +94,13 @@ class ImpedanceModel(LeafSystem):
             self._f_h.Eval(context) - self._d * (s[2:] - self._xdot_d.Eval(context))
             - self._k * (s[:2] - self._x_d.Eval(context)))
 
+    def _calc_acceleration(self, context, value: AbstractValue) -> None:
+        value.set_value(self._acceleration(context))
+
     def DoCalcTimeDerivatives(self, context, derivatives):
         if not self._enabled:
             derivatives.get_mutable_vector().SetZero()
             return
-        s = self._state(context)
-        derivatives.get_mutable_vector().SetFromVector(
-            np.concatenate([s[2:], self._acceleration(context)]))
+        out = derivatives.get_mutable_vector().get_mutable_value()
+        out[:2] = self._state(context)[2:]
+        out[2:] = self._acc.Eval(context)

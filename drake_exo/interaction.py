@@ -15,6 +15,8 @@ from drake_exo.kinematics import ArmKinematics
 
 __all__ = ["HandleForce", "InteractionTorque"]
 
+_ZERO3 = np.zeros(3)
+
 
 class HandleForce(LeafSystem):
     """Input ``F_h`` (2: world x, z) -> output ``spatial_force`` for the plant's
@@ -24,17 +26,20 @@ class HandleForce(LeafSystem):
         super().__init__()
         self._force = self.DeclareVectorInputPort("F_h", 2)
         self._body_index = handle_body_index
+        self._template = ExternallyAppliedSpatialForce()
+        self._template.body_index = handle_body_index
+        self._template.p_BoBq_B = np.zeros(3)
         self.DeclareAbstractOutputPort(
             "spatial_force",
             lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
             self._calc, prerequisites_of_calc={self._force.ticket()})
 
     def _calc(self, context, output: AbstractValue) -> None:
+        # One ExternallyAppliedSpatialForce per call would cost more than the plant's own
+        # dynamics; a template (a write-only buffer, copied into the output) is reused.
         fx, fz = self._force.Eval(context)
-        applied = ExternallyAppliedSpatialForce()
-        applied.body_index = self._body_index
-        applied.p_BoBq_B = np.zeros(3)
-        applied.F_Bq_W = SpatialForce(np.zeros(3), np.array([fx, 0.0, fz]))
+        applied = self._template
+        applied.F_Bq_W = SpatialForce(_ZERO3, np.array([fx, 0.0, fz]))
         output.set_value([applied])
 
 
@@ -51,5 +56,6 @@ class InteractionTorque(LeafSystem):
             prerequisites_of_calc={self._state.ticket(), self._force.ticket()})
 
     def _calc(self, context, output) -> None:
-        q = self._state.Eval(context)[:2]
-        output.SetFromVector(self._kinematics.jacobian(q).T @ self._force.Eval(context))
+        q = self._state.Eval(context)
+        output.SetFromVector(self._kinematics.jacobian_transpose_times(
+            q[0], q[1], self._force.Eval(context)))

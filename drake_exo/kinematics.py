@@ -10,6 +10,7 @@ The link lengths come from the built plant (``ArmGeometry``), never from copied 
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -42,6 +43,14 @@ class ArmKinematics:
         return np.array([[self.l1 * c1 + self.l2 * c12, self.l2 * c12],
                          [self.l1 * s1 + self.l2 * s12, self.l2 * s12]])
 
+    def jacobian_transpose_times(self, q1: float, q2: float, force: np.ndarray) -> np.ndarray:
+        """Jᵀ(q) F [N m] for a task force F [N] (scalar math, no J built)."""
+        s1, c1 = math.sin(q1), math.cos(q1)
+        s12, c12 = math.sin(q1 + q2), math.cos(q1 + q2)
+        fx, fz = float(force[0]), float(force[1])
+        elbow = self.l2 * (c12 * fx + s12 * fz)
+        return np.array([self.l1 * (c1 * fx + s1 * fz) + elbow, elbow])
+
     def jacobian_dot(self, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
         """J̇(q, q̇), so that ẍ = J q̈ + J̇ q̇."""
         s1, c1 = np.sin(q[0]), np.cos(q[0])
@@ -56,25 +65,42 @@ class ArmKinematics:
         Raises:
             WorkspaceError: x is out of reach or within ``min_elbow`` of full extension.
         """
-        r2 = float(x[0] ** 2 + x[1] ** 2)
-        c2 = (r2 - self.l1**2 - self.l2**2) / (2.0 * self.l1 * self.l2)
-        if not -1.0 <= c2 <= np.cos(self.min_elbow):
+        x0, x1 = float(x[0]), float(x[1])
+        l1, l2 = self.l1, self.l2
+        r2 = x0 * x0 + x1 * x1
+        c2 = (r2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+        if not -1.0 <= c2 <= math.cos(self.min_elbow):
             raise WorkspaceError(
-                f"task point x = [{x[0]:.4f}, {x[1]:.4f}] m (distance {np.sqrt(r2):.4f} m from "
+                f"task point x = [{x0:.4f}, {x1:.4f}] m (distance {math.sqrt(r2):.4f} m from "
                 f"the shoulder) is outside the workspace: the arm reaches "
-                f"{abs(self.l1 - self.l2):.4f} m to {self.l1 + self.l2:.4f} m with the elbow "
+                f"{abs(l1 - l2):.4f} m to {l1 + l2:.4f} m with the elbow "
                 f"flexed by at least {self.min_elbow} rad")
-        q2 = np.arccos(c2)
+        q2 = math.acos(c2)
         # Angle of the shoulder-to-point line measured from straight down, minus the elbow's.
-        q1 = np.arctan2(x[0], -x[1]) - np.arctan2(self.l2 * np.sin(q2),
-                                                  self.l1 + self.l2 * np.cos(q2))
-        return np.array([(q1 + np.pi) % (2.0 * np.pi) - np.pi, q2])  # q1 in [−π, π)
+        q1 = math.atan2(x0, -x1) - math.atan2(l2 * math.sin(q2), l1 + l2 * c2)
+        return np.array([(q1 + math.pi) % (2.0 * math.pi) - math.pi, q2])  # q1 in [−π, π)
 
     def joint_reference(self, x: np.ndarray, xdot: np.ndarray, xddot: np.ndarray
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Task reference (x, ẋ, ẍ) -> joint reference (q_r*, q̇_r*, q̈_r*)."""
+        """Task reference (x, ẋ, ẍ) -> joint reference (q_r*, q̇_r*, q̈_r*).
+
+        q = Ω⁻¹(x), q̇ = J⁻¹ẋ, q̈ = J⁻¹(ẍ − J̇q̇), with the closed-form inverse of the 2 × 2
+        J (det J = l1 l2 sin q2 ≠ 0 for the elbow-flexed inverse). Scalar math: this runs at
+        every derivative evaluation of the diagram.
+        """
         q = self.inverse(x)
-        jac = self.jacobian(q)
-        qdot = np.linalg.solve(jac, xdot)
-        qddot = np.linalg.solve(jac, xddot - self.jacobian_dot(q, qdot) @ qdot)
-        return q, qdot, qddot
+        l1, l2 = self.l1, self.l2
+        q1, q12 = float(q[0]), float(q[0] + q[1])
+        s1, c1, s12, c12 = math.sin(q1), math.cos(q1), math.sin(q12), math.cos(q12)
+        a, b = l1 * c1 + l2 * c12, l2 * c12  # J = [[a, b], [c, d]]
+        c, d = l1 * s1 + l2 * s12, l2 * s12
+        inv_det = 1.0 / (a * d - b * c)
+        xd0, xd1 = float(xdot[0]), float(xdot[1])
+        w1 = (d * xd0 - b * xd1) * inv_det
+        w2 = (a * xd1 - c * xd0) * inv_det
+        w12 = w1 + w2
+        # ẍ − J̇q̇, with J̇q̇ = [−l1 s1 w1² − l2 s12 w12², l1 c1 w1² + l2 c12 w12²].
+        r0 = float(xddot[0]) + l1 * s1 * w1 * w1 + l2 * s12 * w12 * w12
+        r1 = float(xddot[1]) - l1 * c1 * w1 * w1 - l2 * c12 * w12 * w12
+        qddot = np.array([(d * r0 - b * r1) * inv_det, (a * r1 - c * r0) * inv_det])
+        return q, np.array([w1, w2]), qddot

@@ -34,16 +34,17 @@ class RBFLattice:
 
     Args:
         lower, upper: the range of each input dimension (g,), in the input's units.
-        centres_per_dim: lattice points per dimension, placed symmetrically at
-            Z̄ ∈ {−c, ..., c} (for 2: Z̄ = ±c); l = centres_per_dim ** g nodes.
+        centres_per_dim: lattice points per dimension, one count for all dimensions or one
+            per dimension (g,), placed symmetrically at Z̄ ∈ {−c, ..., c} (for 2: Z̄ = ±c;
+            for 1: Z̄ = 0); l = Π_k p_k nodes.
         centre_fraction: c, the outermost centre as a fraction of the half range.
         width: η of (3) in scaled units (1 = the half range).
 
-    Node j corresponds to the lattice index tuple ``itertools.product(range(p), repeat=g)``
+    Node j corresponds to the lattice index tuple ``itertools.product(*map(range, p))``
     (the last input dimension varies fastest).
     """
 
-    def __init__(self, lower, upper, centres_per_dim: int = 2, centre_fraction: float = 0.5,
+    def __init__(self, lower, upper, centres_per_dim=2, centre_fraction: float = 0.5,
                  width: float = 1.0):
         self.lower = np.asarray(lower, dtype=float)
         self.upper = np.asarray(upper, dtype=float)
@@ -51,39 +52,52 @@ class RBFLattice:
             raise ValueError("lower and upper must be 1-D arrays of one size")
         if not np.all(self.upper > self.lower):
             raise ValueError(f"every range needs upper > lower, got {lower} .. {upper}")
-        if centres_per_dim < 1 or not centre_fraction >= 0 or not width > 0:
-            raise ValueError("need centres_per_dim >= 1, centre_fraction >= 0, width > 0")
         self.dim = self.lower.size
+        counts = np.broadcast_to(np.asarray(centres_per_dim, dtype=int), (self.dim,))
+        if np.any(counts < 1) or not centre_fraction >= 0 or not width > 0:
+            raise ValueError("need centres_per_dim >= 1, centre_fraction >= 0, width > 0")
+        self.centres_per_dim = tuple(int(p) for p in counts)
         self.mid = 0.5 * (self.upper + self.lower)
         self.half = 0.5 * (self.upper - self.lower)
         self.eta = float(width)
-        p = centres_per_dim
-        #: Lattice values per dimension, in scaled units, shape (p,).
-        self.levels = (np.linspace(-centre_fraction, centre_fraction, p) if p > 1
-                       else np.zeros(1))
+        #: Lattice values of each dimension, in scaled units (a tuple of (p_k,) arrays).
+        self.levels_per_dim = tuple(
+            np.linspace(-centre_fraction, centre_fraction, p) if p > 1 else np.zeros(1)
+            for p in self.centres_per_dim)
+        uniform = len(set(self.centres_per_dim)) == 1
+        #: With one count for all dimensions: the levels, shape (p,).
+        self.levels = self.levels_per_dim[0] if uniform else None
         #: Lattice index of each node per dimension, shape (l, g).
-        self.index = np.array(list(itertools.product(range(p), repeat=self.dim)), dtype=int)
+        self.index = np.array(list(itertools.product(*map(range, self.centres_per_dim))),
+                              dtype=int).reshape(-1, self.dim)
         self.size = self.index.shape[0]
         #: Centres σ_j in scaled units (l, g) and in the input's units.
-        self.scaled_centres = self.levels[self.index]
+        self.scaled_centres = np.column_stack(
+            [self.levels_per_dim[k][self.index[:, k]] for k in range(self.dim)])
         self.centres = self.mid + self.half * self.scaled_centres
-        # One-hot selection (l, g·p): node j picks level index[j, k] in dimension k.
-        self._select = np.zeros((self.size, self.dim * p))
+        # All levels in one vector, the dimension each belongs to, and a one-hot selection
+        # (l, Σp): node j picks level index[j, k] of dimension k.
+        offsets = np.concatenate([[0], np.cumsum(self.centres_per_dim)[:-1]])
+        self._levels_flat = np.concatenate(self.levels_per_dim)
+        self._level_dim = np.repeat(np.arange(self.dim), self.centres_per_dim)
+        self._select = np.zeros((self.size, self._levels_flat.size))
         rows = np.repeat(np.arange(self.size), self.dim)
-        cols = (np.arange(self.dim) * p + self.index).ravel()
+        cols = (offsets + self.index).ravel()
         self._select[rows, cols] = 1.0
         self._inv_half = 1.0 / self.half
         self._inv_eta2 = 1.0 / self.eta**2
+        # −(1/η²)·selection, so that S = exp(sel · d²) is one product and one exp.
+        self._neg_select = -self._inv_eta2 * self._select
 
     def scale(self, Z: np.ndarray) -> np.ndarray:
         """Z̄ = (Z − m) / h."""
         return (np.asarray(Z, dtype=float) - self.mid) * self._inv_half
 
     def features(self, Z: np.ndarray) -> np.ndarray:
-        """S(Z) of (3), shape (l,), by the product form (g·p exponents, one matrix product)."""
-        u = (Z - self.mid) * self._inv_half
-        d = u[:, None] - self.levels[None, :]
-        return np.exp(-(self._select @ (d * d).ravel()) * self._inv_eta2)
+        """S(Z) of (3), shape (l,), by the product form (Σp exponents, one matrix product)."""
+        d = ((Z - self.mid) * self._inv_half)[self._level_dim] - self._levels_flat
+        d *= d
+        return np.exp(self._neg_select @ d)
 
     def features_direct(self, Z: np.ndarray) -> np.ndarray:
         """S(Z) of (3) node by node, ‖Z̄ − σ_j‖² summed per node (reference for tests)."""
@@ -92,20 +106,23 @@ class RBFLattice:
     def bound(self) -> float:
         """ζ of (4): the supremum of ‖S(Z)‖ over all Z.
 
-        ‖S‖² = Π_k Σ_m exp(−2(Z̄_k − c_m)² / η²) (S is a Kronecker product of the per-dimension
-        vectors), so ζ = (max_u Σ_m exp(−2(u − c_m)²/η²)) ** (g/2). The one-dimensional maximum
-        lies between the outer levels; it is found on a fine grid and refined by bisection on
-        the derivative's sign.
+        ‖S‖² = Π_k Σ_m exp(−2(Z̄_k − c_km)² / η²) (S is a Kronecker product of the
+        per-dimension vectors), so ζ = Π_k (max_u Σ_m exp(−2(u − c_km)²/η²)) ** (1/2). Each
+        one-dimensional maximum lies between the outer levels; it is found on a fine grid and
+        refined by bisection on the derivative's sign.
         """
+        return float(np.prod([self._bound_1d(levels) ** 0.5 for levels in self.levels_per_dim]))
+
+    def _bound_1d(self, levels: np.ndarray) -> float:
         def f(u):
-            d = np.asarray(u)[..., None] - self.levels
+            d = np.asarray(u)[..., None] - levels
             return np.exp(-2.0 * d * d * self._inv_eta2).sum(axis=-1)
 
         def df(u):
-            d = u - self.levels
+            d = u - levels
             return float(np.sum(-4.0 * d * self._inv_eta2 * np.exp(-2.0 * d * d * self._inv_eta2)))
 
-        lo, hi = self.levels[0] - self.eta, self.levels[-1] + self.eta
+        lo, hi = levels[0] - self.eta, levels[-1] + self.eta
         grid = np.linspace(lo, hi, 4001)
         k = int(np.argmax(f(grid)))
         a, b = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
@@ -115,4 +132,4 @@ class RBFLattice:
                 m = 0.5 * (a + b)
                 a, b = (m, b) if df(m) > 0 else (a, m)
             best = max(best, float(f(0.5 * (a + b))))
-        return best ** (0.5 * self.dim)
+        return best

@@ -14,7 +14,13 @@ latches a window at the current time t_i: the live deformation (if any) is froze
 base trajectory, the new segment is sampled from that base, and v is reset to 0 (zero
 deformation, zero duals), so the reference is continuous. The first check at or after t_f
 ends the window; from then on v̇ = 0 (the network is idle and costs an explicit integrator
-nothing). Windows that would end after ``duration`` follow ``past_end_policy``.
+nothing). The same check holds the network still once it has converged: when the residual
+bound on its relative gap, κ‖r‖ / (‖Φ‖ − κ‖r‖) with r the LVI residual (25) of both axes,
+Φ the primal part of v and κ = ‖H⁻¹‖₂, is at most ``freeze_tolerance``, the window is marked
+settled and v̇ = 0 until the next latch. Without an active bound, r = −H(v − v*), so the
+bound is a true bound on ‖Φ − Φ*‖ / ‖Φ*‖ (with a bound active it is the same estimate;
+tests compare it with the exact optimum). The stiff network then stops limiting explicit
+integrator steps. Windows that would end after ``duration`` follow ``past_end_policy``.
 
 Output: x_d = base + Φ(t) on [t_i, t_f], where base = x_d* + frozen deformations and Φ(t) is
 the degree N−1 Bezier curve whose control points are the PDNN's primal waypoints, clipped to
@@ -69,6 +75,10 @@ class ReshapingConfig:
     #: A window ending after the run: "skip" does not latch it, "run_past" latches it anyway
     #: (the reference stays defined past the end).
     past_end_policy: str = "skip"
+    #: The PDNN is held still (v̇ = 0) once the residual bound on its relative gap to the
+    #: optimum is at most this (checked every ``check_period``; module docstring); 0 never
+    #: holds it. The default meets the steady-state gap of 1e-4.
+    freeze_tolerance: float = 1e-4
 
     @property
     def window(self) -> float:
@@ -86,6 +96,7 @@ class ReshapingConfig:
         check_positive(source, "reshaping.settling_time", self.settling_time)
         check_positive(source, "reshaping.check_period", self.check_period)
         check_positive(source, "reshaping.relatch_interval", self.relatch_interval)
+        check_nonnegative(source, "reshaping.freeze_tolerance", self.freeze_tolerance)
         for name in ("lower_bound", "upper_bound"):
             if len(getattr(self, name)) != 2:
                 raise ConfigError(source, f"reshaping.{name}",
@@ -125,6 +136,9 @@ class ReshapingWindow:
     gap_scale: float = 0.0
     #: Earlier windows' deformations, frozen at a re-latch: (t0, t1, control points (2, N)).
     frozen: tuple = ()
+    #: The PDNN has converged (``freeze_tolerance``) and is held still; when it was.
+    settled: bool = False
+    settled_at: float = np.nan
 
 
 class TrajectoryReshaper(LeafSystem):
@@ -149,6 +163,8 @@ class TrajectoryReshaper(LeafSystem):
         self._lower = np.asarray(config.lower_bound, dtype=float)
         self._upper = np.asarray(config.upper_bound, dtype=float)
         self._bounded_solver = QpSolver(n_way, config.alpha, "osqp")
+        #: κ = ‖H⁻¹‖₂ of the freeze test (module docstring).
+        self._kappa = float(np.linalg.norm(self._qp.H_inverse, 2))
 
         self.DeclareContinuousState(2 * self._n)
         self._window_index = self.DeclareAbstractState(AbstractValue.Make(ReshapingWindow()))
@@ -189,8 +205,28 @@ class TrajectoryReshaper(LeafSystem):
         return context.get_abstract_state(self._window_index).get_value()
 
     def pdnn_state(self, context) -> np.ndarray:
-        """v, shape (2, N + 4)."""
+        """v, shape (2, N + 4) (a copy)."""
         return context.get_continuous_state_vector().CopyToVector().reshape(2, self._n)
+
+    def _v(self, context) -> np.ndarray:
+        """v, shape (2, N + 4): a read-only view of the context's state."""
+        return context.get_continuous_state_vector().get_value().reshape(2, self._n)
+
+    def _residuals(self, v: np.ndarray, window: ReshapingWindow) -> np.ndarray:
+        """The LVI residual (25) per axis, ‖P_Ω(v − (Hv + μ)) − v‖, shape (2,)."""
+        return np.array([lvi_residual(v[a], self._qp.H, window.mu[a], window.lower[a],
+                                      window.upper[a]) for a in range(2)])
+
+    def gap_bound(self, context) -> float:
+        """The residual bound κ‖r‖ / (‖Φ‖ − κ‖r‖) on the live window's relative gap (inf if
+        ‖Φ‖ <= κ‖r‖, 0 without a window); the freeze test of the module docstring."""
+        window = self.latched_window(context)
+        return self._gap_bound(self._v(context), window) if window.active else 0.0
+
+    def _gap_bound(self, v: np.ndarray, window: ReshapingWindow) -> float:
+        bound = self._kappa * float(np.linalg.norm(self._residuals(v, window)))
+        size = float(np.linalg.norm(v[:, :self._config.num_waypoints]))
+        return bound / (size - bound) if size > bound else np.inf
 
     def pdnn_primal(self, context) -> np.ndarray:
         """x̃_d(t) = x_d + Φ(t) [m] of the live window, shape (2, N)."""
@@ -201,14 +237,15 @@ class TrajectoryReshaper(LeafSystem):
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         window = context.get_abstract_state(self._window_index).get_value()
-        if not window.active:
-            derivatives.get_mutable_vector().SetZero()
+        out = derivatives.get_mutable_vector().get_mutable_value()
+        if not window.active or window.settled:
+            out[:] = 0.0
             return
-        v = context.get_continuous_state_vector().CopyToVector().reshape(2, self._n)
+        v = self._v(context)
         # (27) for both axes as rows: (I + Hᵀ)e is row e(I + H).
         e = np.minimum(np.maximum(v - (v @ self._Ht + window.mu), window.lower),
                        window.upper) - v
-        derivatives.get_mutable_vector().SetFromVector((e @ self._lam_I_plus_H).ravel())
+        np.matmul(e, self._lam_I_plus_H, out=out.reshape(2, self._n))
 
     # --- Events -----------------------------------------------------------------------------
 
@@ -222,7 +259,7 @@ class TrajectoryReshaper(LeafSystem):
 
     def _base(self, t: float, frozen: tuple) -> np.ndarray:
         """x_d* plus frozen deformations: rows value, d/dt, d²/dt², shape (3, 2)."""
-        out = np.array(self._desired(t))
+        out = self._desired.values(t)
         for t0, t1, points in frozen:
             if t0 <= t <= t1:
                 out += self._bezier.evaluate(points, t0, t1 - t0, t)
@@ -245,6 +282,11 @@ class TrajectoryReshaper(LeafSystem):
         if ended:
             state.get_mutable_abstract_state(self._window_index).set_value(
                 dataclasses.replace(window, active=False))
+            return EventStatus.Succeeded()
+        if (window.active and not window.settled and cfg.freeze_tolerance > 0
+                and self._gap_bound(self._v(context), window) <= cfg.freeze_tolerance):
+            state.get_mutable_abstract_state(self._window_index).set_value(
+                dataclasses.replace(window, settled=True, settled_at=t))
             return EventStatus.Succeeded()
         return EventStatus.DidNothing()
 
@@ -286,7 +328,7 @@ class TrajectoryReshaper(LeafSystem):
         window = context.get_abstract_state(self._window_index).get_value()
         out = self._base(t, window.frozen)
         if window.active and window.t_i <= t <= window.t_f:
-            v = context.get_continuous_state_vector().CopyToVector().reshape(2, self._n)
+            v = self._v(context)
             out += self._bezier.evaluate(self._deformation_points(v, window), window.t_i,
                                          window.t_f - window.t_i, t)
         value.set_value(out)
@@ -296,10 +338,7 @@ class TrajectoryReshaper(LeafSystem):
         if not window.active:
             output.SetAtIndex(0, 0.0)
             return
-        v = self.pdnn_state(context)
-        output.SetAtIndex(0, float(np.hypot(*(
-            lvi_residual(v[a], self._qp.H, window.mu[a], window.lower[a], window.upper[a])
-            for a in range(2)))))
+        output.SetAtIndex(0, float(np.linalg.norm(self._residuals(self._v(context), window))))
 
     def _calc_gap(self, context, output: BasicVector):
         window = context.get_abstract_state(self._window_index).get_value()
