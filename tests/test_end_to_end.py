@@ -1,5 +1,6 @@
 """Fig. 2 end to end: every shipped scenario on a short horizon, the CLI and its results."""
 
+import functools
 import json
 import math
 
@@ -27,10 +28,25 @@ def first_interaction_horizon(scenario) -> float:
     return min(scenario.duration, end + scenario.reshaping.window + 0.3)
 
 
+@functools.cache
+def run_first_interaction(name: str, *overrides: str):
+    """A shipped scenario up to the end of its first interaction's last window (cached:
+    several tests read the same runs)."""
+    scenario = load_scenario(name, list(overrides))
+    return simulate(scenario, duration=first_interaction_horizon(scenario))
+
+
 @pytest.fixture(scope="module", params=SHIPPED, ids=[p.stem for p in SHIPPED])
 def short_run(request):
-    scenario = load_scenario(request.param)
-    return simulate(scenario, duration=first_interaction_horizon(scenario))
+    return run_first_interaction(request.param.stem)
+
+
+def test_reshaping_lowers_the_virtual_humans_effort():
+    """The paper's claim: the human spends less effort when the robot reshapes its future
+    trajectory than with impedance alone (same scenario, same virtual human)."""
+    on = summarize(run_first_interaction("virtual_human"))["human_effort"]
+    off = summarize(run_first_interaction("virtual_human", "reshaping.enabled=false"))
+    assert on < off["human_effort"]
 
 
 def test_barrier_holds_and_signals_are_finite(short_run):
