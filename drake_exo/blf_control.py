@@ -139,7 +139,7 @@ def control_torque(z1: np.ndarray, z2: np.ndarray, csc2: float, K2: np.ndarray,
     """τ of (43) given csc²(u) (see ``tracking_terms``), otherwise as ``control_law``."""
     tau = M_hat @ alpha1dot
     tau += C_hat @ alpha1
-    tau += G_hat - csc2 * z1 - K2 * z2 - Kr * smooth_sign(z2, sign_width) + f_hat - tau_e
+    tau += (G_hat + f_hat - tau_e) - (csc2 * z1 + K2 * z2 + Kr * smooth_sign(z2, sign_width))
     return tau
 
 
@@ -148,22 +148,26 @@ def tracking_terms(q: np.ndarray, qdot: np.ndarray, q_r: np.ndarray, qdot_r: np.
     """(z1, ż1, α1, α̇1, z2, csc²(u)) of (30), (31), (35), (36) and (43) in one pass.
 
     The same values as ``virtual_control``, ``virtual_control_derivative`` and the csc² of
-    ``control_law`` (tests compare them), with one sine and cosine of u for all: the
-    controller evaluates this at every derivative evaluation.
+    ``control_law`` (tests compare them), with one sine and cosine of u for all, in scalar
+    arithmetic per joint (the controller evaluates this at every derivative evaluation,
+    where numpy's per-call cost on 2-vectors would dominate).
     """
-    z1 = q - q_r
-    z1dot = qdot - qdot_r
+    z1 = [a - b for a, b in zip(q.tolist(), q_r.tolist(), strict=True)]            # (30)
+    z1dot = [a - b for a, b in zip(qdot.tolist(), qdot_r.tolist(), strict=True)]
     kd2 = k_d * k_d
-    s = min(float(z1 @ z1) / kd2, BARRIER_CAP)
+    s = min(sum(z * z for z in z1) / kd2, BARRIER_CAP)
     u = 0.5 * math.pi * (1.0 - s)
     su, cu = math.sin(u), math.cos(u)
     su2 = su * su
-    udot = -math.pi * float(z1 @ z1dot) / kd2
-    K1z1 = K1 * z1
-    alpha1 = qdot_r - su2 * K1z1                                          # (35)-(36)
-    alpha1dot = qddot_r - su2 * (K1 * z1dot) - (2.0 * su * cu * udot) * K1z1
-    z2 = qdot - alpha1                                                    # (31)
-    return z1, z1dot, alpha1, alpha1dot, z2, 1.0 / su2
+    udot = -math.pi * sum(a * b for a, b in zip(z1, z1dot, strict=True)) / kd2
+    c = 2.0 * su * cu * udot
+    K1 = K1.tolist()
+    alpha1 = [r - su2 * k * z for r, k, z in zip(qdot_r.tolist(), K1, z1, strict=True)]  # (35)
+    alpha1dot = [r - su2 * k * zd - c * k * z for r, k, zd, z in
+                 zip(qddot_r.tolist(), K1, z1dot, z1, strict=True)]
+    z2 = [v - a for v, a in zip(qdot.tolist(), alpha1, strict=True)]                 # (31)
+    return (np.array(z1), np.array(z1dot), np.array(alpha1), np.array(alpha1dot),
+            np.array(z2), 1.0 / su2)
 
 
 def observer_output(z_hat: np.ndarray, qdot: np.ndarray, K_d: np.ndarray) -> np.ndarray:

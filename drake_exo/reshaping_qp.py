@@ -338,21 +338,23 @@ class BezierBasis:
         self.C = C
         self._Ct = C.T.copy()
         self.powers = np.arange(n, dtype=float)
-        self._d1 = self.powers[1:].copy()
-        self._d2 = (self.powers * (self.powers - 1.0))[2:].copy()
-        self._basis = np.zeros((3, n))
+        # d/du and d²/du² of u^j are j u^(j−1) and j(j−1) u^(j−2): one (n, 3n) matrix maps
+        # the powers [u^0 .. u^(n−1)] to the Bernstein basis and its two u-derivatives.
+        d1 = np.zeros((n, n))
+        d1[:-1] = self.powers[1:, None] * C.T[1:]
+        d2 = np.zeros((n, n))
+        d2[:-2] = (self.powers * (self.powers - 1.0))[2:, None] * C.T[2:]
+        self._G = np.hstack([C.T, d1, d2])
+        self.n = n
 
     def evaluate(self, control_points: np.ndarray, t0: float, T: float, t: float
                  ) -> np.ndarray:
         """[value, d/dt, d²/dt²] at time t, shape (3, dim); control_points (dim, n)."""
         up = ((t - t0) / T) ** self.powers
-        basis = self._basis
-        basis[0] = up
-        np.multiply(self._d1, up[:-1], out=basis[1, 1:])
-        basis[1, 1:] /= T
-        np.multiply(self._d2, up[:-2], out=basis[2, 2:])
-        basis[2, 2:] /= T * T
-        return (basis @ self._Ct) @ control_points.T
+        basis = (up @ self._G).reshape(3, self.n)
+        basis[1] *= 1.0 / T
+        basis[2] *= 1.0 / (T * T)
+        return basis @ control_points.T
 
 
 # --- Verification and benchmarking helpers (analysis/pdnn_convergence.py) -------------------

@@ -9,9 +9,10 @@ State (in the Context):
   optimum (KKT, or OSQP when a bound is active) and earlier, frozen deformations.
 
 Events: every ``check_period`` an unrestricted update samples F_h. If ‖F_h‖ > force_threshold
-and no window is active (or one is, but was latched at least ``relatch_interval`` ago) it
-latches a window at the current time t_i: the live deformation (if any) is frozen into the
-base trajectory, the new segment is sampled from that base, and v is reset to 0 (zero
+(with ``latch_on: onset``, only if it was not at the previous check) and no window is active
+(or one is, but was latched at least ``relatch_interval`` ago) it latches a window at the
+current time t_i: the live deformation (if any) is frozen into the base trajectory, the new
+segment is sampled from that base, and v is reset to 0 (zero
 deformation, zero duals), so the reference is continuous. The first check at or after t_f
 ends the window; from then on v̇ = 0 (the network is idle and costs an explicit integrator
 nothing). The same check holds the network still once it has converged: when the residual
@@ -40,10 +41,13 @@ from drake_exo.config_io import ConfigError, check_nonnegative, check_positive
 from drake_exo.desired_trajectory import DesiredTrajectory
 from drake_exo.reshaping_qp import BezierBasis, QpSolver, ScaledReshapingQp, lvi_residual
 
-__all__ = ["PAST_END_POLICIES", "ReshapingConfig", "ReshapingWindow", "TrajectoryReshaper"]
+__all__ = ["LATCH_ON", "PAST_END_POLICIES", "ReshapingConfig", "ReshapingWindow",
+           "TrajectoryReshaper"]
 
 #: What to do with a window that would end after the run's duration.
 PAST_END_POLICIES = ("skip", "run_past")
+#: When a push latches a window (``ReshapingConfig.latch_on``).
+LATCH_ON = ("push", "onset")
 _EPS = 1e-9
 
 
@@ -72,6 +76,10 @@ class ReshapingConfig:
     #: While the push lasts, a new window is latched at most this often [s] (composing with
     #: the previous one); a value >= Δt re-latches only after the window ends.
     relatch_interval: float = 0.5
+    #: "push": latch whenever ‖F_h‖ > force_threshold at a check (subject to
+    #: ``relatch_interval``); "onset": only at an interaction onset, a check where
+    #: ‖F_h‖ > force_threshold follows one where it was not (one window per push).
+    latch_on: str = "push"
     #: A window ending after the run: "skip" does not latch it, "run_past" latches it anyway
     #: (the reference stays defined past the end).
     past_end_policy: str = "skip"
@@ -106,6 +114,9 @@ class ReshapingConfig:
                 raise ConfigError(source, "reshaping.lower_bound",
                                   f"ξ⁻ must not exceed ξ⁺ (upper_bound), axis {axis}: "
                                   f"{lo} > {hi}")
+        if self.latch_on not in LATCH_ON:
+            raise ConfigError(source, "reshaping.latch_on",
+                              f"must be one of {LATCH_ON}, got {self.latch_on!r}")
         if self.past_end_policy not in PAST_END_POLICIES:
             raise ConfigError(source, "reshaping.past_end_policy",
                               f"must state what to do with a window running past the end "
@@ -139,6 +150,8 @@ class ReshapingWindow:
     #: The PDNN has converged (``freeze_tolerance``) and is held still; when it was.
     settled: bool = False
     settled_at: float = np.nan
+    #: ‖F_h‖ > force_threshold at the last check (tracked with ``latch_on: onset``).
+    pushing: bool = False
 
 
 class TrajectoryReshaper(LeafSystem):
@@ -272,21 +285,28 @@ class TrajectoryReshaper(LeafSystem):
         ended = window.active and t >= window.t_f - _EPS
         force = self.get_input_port(0).Eval(context)
         pushing = float(np.linalg.norm(force)) > cfg.force_threshold
-        may_latch = not window.active or ended or t - window.t_i >= cfg.relatch_interval - _EPS
+        onset = cfg.latch_on == "onset"
+        may_latch = (not window.active or ended
+                     or t - window.t_i >= cfg.relatch_interval - _EPS)
+        if onset:
+            may_latch = may_latch and not window.pushing
         fits = cfg.past_end_policy == "run_past" or t + cfg.window <= self._duration + _EPS
+        abstract = state.get_mutable_abstract_state(self._window_index)
         if pushing and may_latch and fits:
-            state.get_mutable_abstract_state(self._window_index).set_value(
-                self._new_window(t, force, window, self.pdnn_state(context)))
+            new = self._new_window(t, force, window, self.pdnn_state(context))
+            abstract.set_value(dataclasses.replace(new, pushing=pushing) if onset else new)
             state.get_mutable_continuous_state().SetFromVector(np.zeros(2 * self._n))
             return EventStatus.Succeeded()
+        changes = {}
+        if onset and pushing != window.pushing:
+            changes["pushing"] = pushing
         if ended:
-            state.get_mutable_abstract_state(self._window_index).set_value(
-                dataclasses.replace(window, active=False))
-            return EventStatus.Succeeded()
-        if (window.active and not window.settled and cfg.freeze_tolerance > 0
+            changes["active"] = False
+        elif (window.active and not window.settled and cfg.freeze_tolerance > 0
                 and self._gap_bound(self._v(context), window) <= cfg.freeze_tolerance):
-            state.get_mutable_abstract_state(self._window_index).set_value(
-                dataclasses.replace(window, settled=True, settled_at=t))
+            changes.update(settled=True, settled_at=t)
+        if changes:
+            abstract.set_value(dataclasses.replace(window, **changes))
             return EventStatus.Succeeded()
         return EventStatus.DidNothing()
 

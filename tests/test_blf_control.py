@@ -156,3 +156,56 @@ def test_initial_barrier_check_theorem_5():
         np.sqrt(0.02) / 0.3)
     with pytest.raises(blf.BarrierError, match=r"‖z1\(0\)‖/k_d = 1.1785 >= 1"):
         blf.check_initial_barrier([0.25, 1.0], [0.0, 1.25], 0.3)
+
+
+@pytest.mark.parametrize("t", [0.1, 0.9, 2.3, 4.0])
+def test_tracking_terms_equal_the_separate_equations(t):
+    """The fused (30), (31), (35), (36) of the controller's fast path against the functions."""
+    q_r, qd_r, qdd_r = _reference(t)
+    q, qd = _joint(t)
+    z1, z1dot, alpha1, alpha1dot, z2, csc2 = blf.tracking_terms(q, qd, q_r, qd_r, qdd_r,
+                                                                K_D_BARRIER, K1)
+    np.testing.assert_allclose(z1, q - q_r, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(z1dot, qd - qd_r, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(alpha1, blf.virtual_control(qd_r, z1, K_D_BARRIER, K1),
+                               rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(
+        alpha1dot, blf.virtual_control_derivative(qdd_r, z1, z1dot, K_D_BARRIER, K1),
+        rtol=1e-13, atol=1e-14)
+    np.testing.assert_allclose(z2, qd - alpha1, rtol=0, atol=1e-15)
+    u = 0.5 * np.pi * (1 - z1 @ z1 / K_D_BARRIER**2)
+    assert csc2 == pytest.approx(1 / np.sin(u) ** 2, rel=1e-14)
+
+
+def test_fused_adaptive_laws_equal_the_separate_laws():
+    """blf.adapt_all on the flat weight vector against (45)-(48) block by block."""
+    rng = np.random.default_rng(5)
+    n, l_dg, l_c = 2, 64, 256
+    shapes = {"D": (l_dg, n * n), "C": (l_c, n * n), "G": (l_dg, n), "d": (l_dg, n)}
+    sizes = [int(np.prod(s)) for s in shapes.values()]
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    W = rng.standard_normal(sum(sizes))
+    W_ref = rng.standard_normal(sum(sizes))
+    gam = {k: rng.random(n) + 0.1 for k in shapes}
+    th = {k: rng.random(n) + 0.1 for k in shapes}
+    S_dg, S_c, S_d = rng.random(l_dg), rng.random(l_c), rng.random(l_dg)
+    z2, a1, a1d, f_t = (rng.standard_normal(n) for _ in range(4))
+    K_d = np.array([10.0, 8.0])
+    spans = list(zip(shapes, starts, sizes, strict=True))
+    blocks_W = {k: W[s:s + z].reshape(shapes[k]) for k, s, z in spans}
+    refs = {k: W_ref[s:s + z].reshape(shapes[k]) for k, s, z in spans}
+    expected = np.concatenate([
+        blf.adapt_D(S_dg, a1d, z2, blocks_W["D"], gam["D"], th["D"], refs["D"]).ravel(),
+        blf.adapt_C(S_c, a1, z2, blocks_W["C"], gam["C"], th["C"], refs["C"]).ravel(),
+        blf.adapt_G(S_dg, z2, blocks_W["G"], gam["G"], th["G"], refs["G"]).ravel(),
+        blf.adapt_d(S_d, f_t, blocks_W["d"], K_d, gam["d"], th["d"], refs["d"]).ravel()])
+    per_col = {k: (np.repeat(gam[k], n), np.repeat(th[k], n)) if k in "DC"
+               else (gam[k], th[k]) for k in shapes}
+    leak = np.concatenate([np.broadcast_to(-(per_col[k][0] * per_col[k][1]), shapes[k])
+                           .ravel() for k in shapes])
+    blocks = [(starts[0], shapes["D"], S_dg, per_col["D"][0] * np.outer(z2, a1d).ravel()),
+              (starts[1], shapes["C"], S_c, per_col["C"][0] * np.outer(z2, a1).ravel()),
+              (starts[2], shapes["G"], S_dg, gam["G"] * z2),
+              (starts[3], shapes["d"], S_d, gam["d"] * K_d * f_t)]
+    out = blf.adapt_all(np.empty_like(W), W, W_ref, leak, blocks)
+    np.testing.assert_allclose(out, expected, rtol=1e-13, atol=1e-13)

@@ -186,6 +186,8 @@ def test_past_end_window_is_skipped_by_policy():
     ("lower_bound", {"lower_bound": [0.3, -0.2], "upper_bound": [0.2, -0.1]}, "ξ⁻"),
     ("past_end_policy", {"past_end_policy": ""}, "running past the end"),
     ("alpha", {"alpha": -1.0}, "> 0"),
+    ("freeze_tolerance", {"freeze_tolerance": -1e-4}, ">= 0"),
+    ("latch_on", {"latch_on": "always"}, "one of"),
 ])
 def test_bad_parameters_name_the_field(field, change, message):
     config = dataclasses.replace(ReshapingConfig(), **change)
@@ -223,3 +225,43 @@ def test_active_bound_holds_on_the_optimum_and_on_the_output():
         peak = max(peak, _outputs(simulator, reshaper)["x_d"][0])
     assert upper_x - 0.005 < peak <= upper_x + 1e-12
     assert _outputs(simulator, reshaper)["gap"][0] <= 1e-4
+
+
+def test_converged_network_is_held_still_and_its_gap_bound_holds():
+    """freeze_tolerance: the residual bound is >= the true gap, the network freezes once the
+    bound is <= 1e-4 (so the gap is too), and v̇ = 0 from then on."""
+    config = ReshapingConfig(delta=0.2, relatch_interval=100.0)  # one 2 s window
+    t_i = 0.3
+    simulator, reshaper = _build(config, [0.0, t_i, 100.0],
+                                 [[0.0, 0.0], [10.0, -6.0], [10.0, -6.0]], accuracy=1e-6)
+    ctx = reshaper.GetMyContextFromRoot(simulator.get_context())
+    for t in np.arange(t_i + 0.05, t_i + 0.6, 0.05):
+        simulator.AdvanceTo(t)
+        window = reshaper.latched_window(ctx)
+        assert not window.settled
+        assert reshaper.gap_bound(ctx) >= _outputs(simulator, reshaper)["gap"][0]
+    simulator.AdvanceTo(t_i + 1.9)
+    window = reshaper.latched_window(ctx)
+    assert window.settled and t_i + 0.5 < window.settled_at < t_i + 1.9
+    assert _outputs(simulator, reshaper)["gap"][0] <= config.freeze_tolerance
+    derivatives = reshaper.AllocateTimeDerivatives()
+    reshaper.CalcTimeDerivatives(ctx, derivatives)
+    assert np.all(derivatives.get_vector().CopyToVector() == 0.0)
+    v = reshaper.pdnn_state(ctx)
+    simulator.AdvanceTo(t_i + 1.95)
+    np.testing.assert_array_equal(reshaper.pdnn_state(ctx), v)
+
+
+def test_onset_policy_latches_once_per_push():
+    config = ReshapingConfig(latch_on="onset", relatch_interval=0.5)
+    # One 2.5 s push, a pause, a second push: two windows, not one every 0.5 s.
+    simulator, reshaper = _build(config, [0.0, 0.3, 2.8, 3.5, 100.0],
+                                 [[0.0, 0.0], [8.0, 0.0], [0.0, 0.0], [8.0, 0.0], [8.0, 0.0]])
+    ctx = reshaper.GetMyContextFromRoot(simulator.get_context())
+    starts = set()
+    for t in np.arange(0.0, 4.0, 0.05):
+        simulator.AdvanceTo(t)
+        window = reshaper.latched_window(ctx)
+        if window.active:
+            starts.add(round(window.t_i, 6))
+    assert starts == {0.3, 3.5}
