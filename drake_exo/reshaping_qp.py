@@ -229,11 +229,15 @@ class ScaledReshapingQp:
         # KKT of the equality-only problem is H itself: H [Φ; y] = −μ.
         self.H_inverse = np.linalg.inv(self.H)
         self.pinned = np.array([0, 1, n - 2, n - 1])
+        self._pin_lo = np.full(n, np.inf)
+        self._pin_lo[self.pinned] = 0.0
+        self._pin_hi = -self._pin_lo
+        self._dual_lo, self._dual_hi = np.full(self.m, -DUAL_BOUND), np.full(self.m, DUAL_BOUND)
 
     def mu(self, f_h: float) -> np.ndarray:
         """μ of (23) for the scaled problem in Φ: [c_s; −b_s] = [−(α/‖R‖₂) 1 f_h; 0]."""
         mu = np.zeros(self.n + self.m)
-        mu[:self.n] = -self.objective_scale * f_h
+        mu[:self.n] = -self.objective_scale * float(f_h)
         return mu
 
     def bounds(self, x_d: np.ndarray, lower: float, upper: float
@@ -243,10 +247,9 @@ class ScaledReshapingQp:
         The widening keeps (20)-(21) feasible when the segment itself leaves the box at its
         ends (the window must start and end on x_d).
         """
-        lo, hi = lower - x_d, upper - x_d
-        lo[self.pinned] = np.minimum(lo[self.pinned], 0.0)
-        hi[self.pinned] = np.maximum(hi[self.pinned], 0.0)
-        return pdnn_bounds(lo, hi, self.m)
+        # min(·, cap) with cap = 0 at the pinned waypoints of (15) and +∞ elsewhere.
+        return (np.concatenate((np.minimum(lower - x_d, self._pin_lo), self._dual_lo)),
+                np.concatenate((np.maximum(upper - x_d, self._pin_hi), self._dual_hi)))
 
     def kkt_solve(self, mu: np.ndarray) -> np.ndarray:
         """v* = [Φ*; y*] with no bound active: H v* = −μ (stationarity and (20))."""

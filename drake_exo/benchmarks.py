@@ -1,0 +1,483 @@
+"""Benchmarks of the closed loop and its parts (issue 7): B1-B4.
+
+Library code for ``analysis/benchmarks.py``. Every timed run executes in a fresh child
+process (``run_isolated``), so that its peak memory is its own: ``peak_rss_mb`` is the
+child's ``resource.getrusage(RUSAGE_SELF).ru_maxrss`` (the peak resident set size of the
+whole process, Python, Drake and numpy included), and a run that exceeds its wall-time cap
+is stopped and reported as such (with the simulated time it reached), never silently
+dropped.
+
+- B1 ``closed_loop``: the default scenario through ``drake_exo.simulation.simulate`` (what
+  ``drake-exo simulate`` runs) beside a *floor*: the same plant
+  (``exoskeleton.AddExoskeletonPlant``) under a trivial Python PD ``LeafSystem``, with the
+  same integrator, accuracy, maximum step and horizon. Fidelity checks of the closed-loop run:
+  the barrier, the reshaper's settling criterion per latched window, and the joint
+  trajectories against a tight reference run.
+- B2 ``work_precision``: wall time against error (joint trajectories and NN weights) relative
+  to a tight reference run, per integrator and accuracy.
+- B3 ``reshaping_solves``: one reshaping solve by the exact dense KKT solve, OSQP, Clarabel
+  and the PDNN (to 2 % and to 1e-4) in µs, beside the paper's 0.018 s and 0.3 s.
+- B4 ``scaling``: wall time against the number of waypoints N and of RBF nodes.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import resource
+import time
+import traceback
+
+import numpy as np
+
+__all__ = [
+    "PAPER_SECONDS",
+    "SETTLING",
+    "closed_loop",
+    "floor_run",
+    "reshaping_solves",
+    "run_isolated",
+    "scaling",
+    "settling_report",
+    "trajectory_errors",
+    "work_precision",
+]
+
+#: The paper's solve times (Remark 1): the PDNN and a "traditional" solver [s].
+PAPER_SECONDS = {"pdnn": 0.018, "traditional": 0.3}
+#: The reshaper's settling criterion: relative gap <= 2 % within 0.5 s of each latch, and
+#: <= 1e-4 at steady state (checked at the end of windows that last their full Δt).
+SETTLING = {"gap_within": 0.02, "within_s": 0.5, "steady_gap": 1e-4}
+
+
+# --- isolation --------------------------------------------------------------------------------
+
+def _child(conn, progress, fn, kwargs):
+    try:
+        result = fn(progress=progress, **kwargs)
+        result["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+        result.setdefault("status", "ok")
+        conn.send(result)
+    except BaseException as e:  # reported to the parent, not swallowed
+        conn.send({"status": "error", "error": f"{type(e).__name__}: {e}",
+                   "traceback": traceback.format_exc()})
+    finally:
+        conn.close()
+
+
+def run_isolated(fn, timeout: float | None = None, **kwargs) -> dict:
+    """Runs ``fn(progress=Value, **kwargs) -> dict`` in a fresh (spawned) process.
+
+    ``progress`` is a shared double the function may set to the simulated time it has
+    reached. Returns fn's dict plus ``peak_rss_mb``; on a timeout the child is terminated
+    and the result is ``{"status": "timeout", "timeout_s", "reached_t"}``.
+    """
+    ctx = multiprocessing.get_context("spawn")
+    progress = ctx.Value("d", 0.0)
+    parent, child = ctx.Pipe(duplex=False)
+    process = ctx.Process(target=_child, args=(child, progress, fn, kwargs), daemon=True)
+    start = time.perf_counter()
+    process.start()
+    child.close()
+    result = None
+    if parent.poll(timeout):
+        try:
+            result = parent.recv()
+        except EOFError:
+            result = None
+    process.join(None if result is not None else 1.0)
+    if process.is_alive():
+        process.terminate()
+        process.join()
+    if result is None:
+        if time.perf_counter() - start >= (timeout or math.inf):
+            result = {"status": "timeout", "timeout_s": timeout}
+        else:
+            result = {"status": "error", "error": f"child exited with {process.exitcode}"}
+        result["reached_t"] = progress.value
+    return result
+
+
+# --- B1 --------------------------------------------------------------------------------------
+
+def _copy_config(config):
+    from pydrake.systems.analysis import SimulatorConfig
+    return SimulatorConfig(**{f.name: getattr(config, f.name) for f in SimulatorConfig.__fields__})
+
+
+def _load(scenario: str | None, overrides: list[str]):
+    from drake_exo.scenario import load_scenario
+    return load_scenario(scenario, list(overrides))
+
+
+def settling_report(t: np.ndarray, gap: np.ndarray, latches: list[tuple[float, float]],
+                    ) -> list[dict]:
+    """The settling criterion per latched window from logged gap samples.
+
+    ``latches`` are (t_i, end) pairs: the latch time and when the window ended (its t_f, or
+    the next latch). Per window: the largest gap on [t_i + 0.5 s, end) (must be <= 2 %) and,
+    if the window lasted its full length, the gap at its last sample (must be <= 1e-4).
+    """
+    rows = []
+    for t_i, end, full in latches:
+        settled = (t >= t_i + SETTLING["within_s"]) & (t < end - 1e-9)
+        row = dict(t_i=t_i, end=end, full_window=full,
+                   max_gap_after_0_5s=float(gap[settled].max()) if settled.any() else None)
+        if full:
+            last = np.flatnonzero((t < end - 1e-9) & (t >= t_i))
+            row["final_gap"] = float(gap[last[-1]]) if len(last) else None
+        row["ok"] = ((row["max_gap_after_0_5s"] is None
+                      or row["max_gap_after_0_5s"] <= SETTLING["gap_within"])
+                     and (not full or row["final_gap"] is None
+                          or row["final_gap"] <= SETTLING["steady_gap"]))
+        rows.append(row)
+    return rows
+
+
+def _windows_from_run(t, gap, window, latch_times):
+    """(t_i, end, lasted its full window) per latch."""
+    out = []
+    for k, t_i in enumerate(latch_times):
+        t_f = t_i + window
+        nxt = latch_times[k + 1] if k + 1 < len(latch_times) else math.inf
+        out.append((float(t_i), float(min(t_f, nxt)), bool(nxt >= t_f - 1e-9)))
+    return out
+
+
+def _sim_run(progress, scenario, overrides, integrator, accuracy, duration):
+    """One closed-loop run through ``simulate`` (child process body)."""
+    from drake_exo.results import latch_times, summarize
+    from drake_exo.simulation import simulate
+
+    sc = _load(scenario, overrides)
+    start = time.perf_counter()
+    result = simulate(sc, integrator=integrator, accuracy=accuracy, duration=duration)
+    wall_total = time.perf_counter() - start
+    progress.value = result.stats["sim_time_s"]
+    summary = summarize(result)
+    s = result.signals
+    gap = s["gap"][:, 0]
+    latches = latch_times(s["t"], gap)
+    report = settling_report(s["t"], gap, _windows_from_run(s["t"], gap,
+                                                            sc.reshaping.window, latches))
+    stats = dict(result.stats)
+    return dict(
+        stats=stats, wall_s=stats["wall_time_s"], wall_with_build_s=wall_total,
+        real_time_factor=stats["sim_time_s"] / stats["wall_time_s"],
+        max_z1_norm=result.max_z1_norm, k_d=sc.controller.k_d,
+        barrier_ok=bool(result.max_z1_norm < sc.controller.k_d),
+        human_effort=summary["human_effort"], pdnn_max_gap=summary["pdnn_max_gap"],
+        settling=report, settling_ok=all(r["ok"] for r in report),
+        t=s["t"].tolist(), q=s["state"][:, :2].tolist(),
+        t_adaptive=s["t_adaptive"].tolist(),
+        weights=s["adaptive_state"][:, :result.exo.controller.state_slices["W_d"].stop]
+        .tolist())
+
+
+class _PD:
+    """Factory of the floor's trivial PD controller (built in the child process)."""
+
+    @staticmethod
+    def build(kinematics, desired, kp, kd):
+        from pydrake.systems.framework import LeafSystem
+
+        class PDController(LeafSystem):
+            """τ = K_p (q_d*(t) − q) − K_d q̇, q_d* = IK of x_d*(t): a trivial Python PD."""
+
+            def __init__(self):
+                super().__init__()
+                self._state = self.DeclareVectorInputPort("state", 4)
+                self.DeclareVectorOutputPort("tau", 2, self._calc)
+
+            def _calc(self, context, output):
+                s = self._state.Eval(context)
+                q_d = kinematics.inverse(desired.values(context.get_time())[0])
+                output.SetFromVector(kp * (q_d - s[:2]) - kd * s[2:])
+
+        return PDController()
+
+
+def floor_run(progress=None, scenario=None, overrides=(), integrator=None, accuracy=None,
+              duration=None) -> dict:
+    """The floor of B1: the scenario's plant with a trivial Python PD controller (gravity
+    left to the PD), the scenario's SimulatorConfig (or the overrides), same horizon."""
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+    from pydrake.systems.framework import DiagramBuilder
+
+    from drake_exo.desired_trajectory import DesiredTrajectory
+    from drake_exo.exoskeleton import AddExoskeletonPlant
+    from drake_exo.kinematics import ArmKinematics
+
+    sc = _load(scenario, overrides)
+    config = _copy_config(sc.simulator)
+    if integrator is not None:
+        config.integration_scheme = integrator
+    if accuracy is not None:
+        config.accuracy = accuracy
+    end = sc.duration if duration is None else duration
+    builder = DiagramBuilder()
+    exo = AddExoskeletonPlant(builder, sc.subject, sc.source)
+    kinematics = ArmKinematics(*exo.geometry.lengths)
+    desired = DesiredTrajectory(sc.desired_trajectory)
+    pd = builder.AddNamedSystem("pd", _PD.build(kinematics, desired, np.array([60.0, 40.0]),
+                                                np.array([6.0, 4.0])))
+    builder.Connect(exo.plant.get_state_output_port(), pd.get_input_port())
+    builder.Connect(pd.get_output_port(), exo.plant.get_actuation_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(config, simulator)
+    plant_context = exo.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    exo.plant.SetPositions(plant_context, kinematics.inverse(desired.values(0.0)[0]))
+    start = time.perf_counter()
+    simulator.Initialize()
+    simulator.AdvanceTo(end)
+    wall = time.perf_counter() - start
+    integ = simulator.get_integrator()
+    return dict(wall_s=wall, real_time_factor=end / wall, sim_time_s=end,
+                stats=dict(name=config.integration_scheme, accuracy=config.accuracy,
+                           steps=integ.get_num_steps_taken(),
+                           derivative_evaluations=integ.get_num_derivative_evaluations()))
+
+
+def trajectory_errors(run: dict, reference: dict) -> dict:
+    """Max |q − q_ref| [rad] on common sample times, and max ‖W − W_ref‖/‖W_ref‖ over the
+    weight samples, of a run against a reference run (dicts of ``_sim_run``/``_grid_run``)."""
+    t, q = np.asarray(run["t"]), np.asarray(run["q"])
+    t_ref, q_ref = np.asarray(reference["t"]), np.asarray(reference["q"])
+    n = min(len(t), len(t_ref))
+    if n == 0:
+        return dict(q_max_error=None, weights_max_rel_error=None, compared_until=0.0)
+    if not np.allclose(t[:n], t_ref[:n], atol=1e-9):
+        raise ValueError("runs are not sampled on the same times")
+    out = dict(q_max_error=float(np.max(np.abs(q[:n] - q_ref[:n]))),
+               compared_until=float(t[n - 1]))
+    w, w_ref = np.asarray(run["weights"]), np.asarray(reference["weights"])
+    m = min(len(w), len(w_ref))
+    out["weights_max_rel_error"] = float(np.max(
+        np.linalg.norm(w[:m] - w_ref[:m], axis=1) / np.linalg.norm(w_ref[:m], axis=1)))
+    return out
+
+
+def closed_loop(scenario=None, overrides=(), duration=None, reference_accuracy=1e-7,
+                reference_integrator=None, timeout=None) -> dict:
+    """B1: the closed loop, its floor and their ratio, with the fidelity checks."""
+    run = run_isolated(_sim_run, timeout, scenario=scenario, overrides=list(overrides),
+                       integrator=None, accuracy=None, duration=duration)
+    floor = run_isolated(floor_run, timeout, scenario=scenario, overrides=list(overrides),
+                         duration=duration)
+    out = dict(closed_loop=run, floor=floor)
+    if run.get("status") == "ok" and floor.get("status") == "ok":
+        out["wall_ratio_to_floor"] = run["wall_s"] / floor["wall_s"]
+    if reference_accuracy:
+        ref = run_isolated(_sim_run, timeout, scenario=scenario, overrides=list(overrides),
+                           integrator=reference_integrator, accuracy=reference_accuracy,
+                           duration=duration)
+        out["reference"] = {k: v for k, v in ref.items()
+                            if k not in ("t", "q", "t_adaptive", "weights")}
+        if run.get("status") == "ok" and ref.get("status") == "ok":
+            out["errors_vs_reference"] = trajectory_errors(run, ref)
+    for r in (run,):
+        for k in ("t", "q", "t_adaptive", "weights"):
+            r.pop(k, None)
+    return out
+
+
+# --- B2 --------------------------------------------------------------------------------------
+
+def _grid_run(progress, scenario, overrides, integrator, accuracy, duration,
+              sample_period=0.01, weights_period=0.05) -> dict:
+    """Closed loop advanced on a sample grid, recording q and the weights (child body).
+
+    Like ``simulate`` but without loggers, so a run stopped by its cap still reports the
+    simulated time it reached (``progress``).
+    """
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+
+    from drake_exo.diagram import build_diagram
+
+    sc = _load(scenario, overrides)
+    config = _copy_config(sc.simulator)
+    config.integration_scheme = integrator
+    config.accuracy = accuracy
+    exo = build_diagram(sc)
+    simulator = Simulator(exo.diagram)
+    ApplySimulatorConfig(config, simulator)
+    context = simulator.get_mutable_context()
+    plant_context = exo.plant.GetMyMutableContextFromRoot(context)
+    exo.plant.SetPositions(plant_context, exo.q0 + np.asarray(sc.initial_joint_error))
+    ctrl_context = exo.controller.GetMyContextFromRoot(context)
+    n_w = exo.controller.state_slices["W_d"].stop
+    end = sc.duration if duration is None else duration
+    times = np.arange(0.0, end + 1e-9, sample_period)
+    every = round(weights_period / sample_period)
+    t_out, q_out, tw_out, w_out = [], [], [], []
+    start = time.perf_counter()
+    simulator.Initialize()
+    for k, t in enumerate(times):
+        simulator.AdvanceTo(float(t))
+        t_out.append(float(t))
+        q_out.append(exo.plant.GetPositions(plant_context).tolist())
+        if k % every == 0:
+            tw_out.append(float(t))
+            w_out.append(ctrl_context.get_continuous_state_vector().CopyToVector()[:n_w]
+                         .tolist())
+        progress.value = float(t)
+    wall = time.perf_counter() - start
+    integ = simulator.get_integrator()
+    return dict(wall_s=wall, sim_time_s=end, real_time_factor=end / wall,
+                steps=integ.get_num_steps_taken(),
+                derivative_evaluations=integ.get_num_derivative_evaluations(),
+                t=t_out, q=q_out, t_adaptive=tw_out, weights=w_out)
+
+
+def work_precision(scenario=None, overrides=(), duration=4.0,
+                   integrators=("runge_kutta3", "runge_kutta5", "bogacki_shampine3",
+                                "implicit_euler", "radau3"),
+                   accuracies=(1e-2, 1e-3, 1e-4, 1e-5),
+                   reference=("runge_kutta5", 1e-9), timeout=300.0,
+                   implicit_timeout=120.0) -> dict:
+    """B2: per integrator and accuracy, wall time and error against a tight reference run.
+
+    Each run is capped at ``timeout`` s of wall time (``implicit_timeout`` for the implicit
+    schemes, whose finite-difference Jacobians cost one full evaluation per state); a capped
+    run reports the simulated time it reached, and no error.
+    """
+    ref = run_isolated(_grid_run, None, scenario=scenario, overrides=list(overrides),
+                       integrator=reference[0], accuracy=reference[1], duration=duration)
+    if ref.get("status") != "ok":
+        raise RuntimeError(f"B2 reference run failed: {ref}")
+    rows = []
+    for name in integrators:
+        cap = implicit_timeout if name in ("implicit_euler", "radau3") else timeout
+        for acc in accuracies:
+            r = run_isolated(_grid_run, cap, scenario=scenario, overrides=list(overrides),
+                             integrator=name, accuracy=acc, duration=duration)
+            row = dict(integrator=name, accuracy=acc, status=r.get("status"),
+                       cap_s=cap)
+            if r.get("status") == "ok":
+                row.update({k: r[k] for k in ("wall_s", "real_time_factor", "steps",
+                                              "derivative_evaluations", "peak_rss_mb")})
+                row.update(trajectory_errors(r, ref))
+            else:
+                row.update(reached_t=r.get("reached_t"), error=r.get("error"))
+            rows.append(row)
+    return dict(duration=duration, reference=dict(integrator=reference[0],
+                                                  accuracy=reference[1],
+                                                  wall_s=ref["wall_s"], steps=ref["steps"]),
+                rows=rows)
+
+
+# --- B3 --------------------------------------------------------------------------------------
+
+def _median_us(fn, repeats: int) -> float:
+    samples = np.empty(repeats)
+    for k in range(repeats):
+        start = time.perf_counter()
+        fn()
+        samples[k] = time.perf_counter() - start
+    return 1e6 * float(np.median(samples))
+
+
+def reshaping_solves(repeats: int = 2000, f_h=(10.0, -6.0), t_i: float = 3.0) -> dict:
+    """B3: one reshaping solve (a window of the default scenario's first trajectory, no bound
+    active) by each solver, median over ``repeats`` [µs], and each one's error [m]."""
+    from drake_exo import reshaping_qp as rq
+    from drake_exo.desired_trajectory import DesiredTrajectory, DesiredTrajectoryConfig
+    from drake_exo.trajectory_reshaper import ReshapingConfig
+
+    cfg = ReshapingConfig()
+    n = cfg.num_waypoints
+    desired = DesiredTrajectory(DesiredTrajectoryConfig())
+    x_d = desired.sample(t_i + cfg.delta * np.arange(n)).T  # (2, N)
+    qp = rq.ScaledReshapingQp(n, cfg.alpha)
+    lam = qp.lambda_for(cfg.settling_time)
+    lo = np.asarray(cfg.lower_bound)
+    hi = np.asarray(cfg.upper_bound)
+    mus = [qp.mu(f) for f in f_h]
+    exact = [x_d[a] + qp.kkt_solve(mus[a])[:n] for a in range(2)]
+
+    def kkt_axis():
+        return qp.kkt_solve(mus[0])
+
+    def kkt_window():
+        # What a latch does per window: μ, the bounds and the KKT solve for both axes.
+        for a in range(2):
+            mu = qp.mu(f_h[a])
+            qp.bounds(x_d[a], lo[a], hi[a])
+            qp.kkt_solve(mu)
+
+    rows = [dict(solver="exact KKT (one axis)", us=_median_us(kkt_axis, repeats),
+                 error_m=float(np.max(np.abs(x_d[0] + kkt_axis()[:n] - exact[0])))),
+            dict(solver="exact KKT (window: μ, bounds, both axes)",
+                 us=_median_us(kkt_window, repeats), error_m=0.0)]
+    for name in ("osqp", "clarabel"):
+        solver = rq.QpSolver(n, cfg.alpha, name)
+
+        def solve(solver=solver):
+            solver.update(x_d[0], f_h[0], lo[0], hi[0])
+            return solver.solve()
+
+        rows.append(dict(solver=f"{name} (one axis, MathematicalProgram)",
+                         us=_median_us(solve, max(repeats // 10, 20)),
+                         error_m=float(np.max(np.abs(solve() - exact[0])))))
+    lower, upper = qp.bounds(x_d[0], lo[0], hi[0])
+    phi_opt = exact[0] - x_d[0]
+    for tol in (SETTLING["gap_within"], SETTLING["steady_gap"]):
+        steps, network_t, v = rq.pdnn_rk3_solve(qp, mus[0], lower, upper, lam, phi_opt, tol)
+
+        def pdnn(tol=tol):
+            rq.pdnn_rk3_solve(qp, mus[0], lower, upper, lam, phi_opt, tol)
+
+        rows.append(dict(solver=f"PDNN to {tol:g} (fixed-step RK3, one axis)",
+                         us=_median_us(pdnn, 5), network_time_s=network_t, steps=steps,
+                         error_m=float(np.max(np.abs(v[:n] - phi_opt)))))
+    return dict(rows=rows, paper_s=PAPER_SECONDS, lam=lam,
+                settling_time=cfg.settling_time)
+
+
+# --- B4 --------------------------------------------------------------------------------------
+
+def scaling(duration: float = 5.0, waypoints=(7, 11, 21, 41), rbf_centres_q=(1, 2, 4),
+            window: float = 1.0, timeout: float = 300.0) -> dict:
+    """B4: wall time of the default scenario (first ``duration`` s, which hold the first
+    push) against N (δ = window / (N − 1), so Δt stays ``window``) and against the RBF
+    lattice (``controller.rbf_centres_q`` points along each joint-angle input: 1, 2, 4 give
+    a quarter, Table II's and four times the nodes). Also the PDNN's RK3 stability step,
+    which sets the explicit steps per second while a window is live."""
+    from drake_exo import reshaping_qp as rq
+    from drake_exo.trajectory_reshaper import ReshapingConfig
+
+    base = ReshapingConfig()
+    rows_n = []
+    for n in waypoints:
+        delta = window / (n - 1)
+        qp = rq.ScaledReshapingQp(n, base.alpha)
+        lam = qp.lambda_for(base.settling_time)
+        overrides = [f"reshaping.num_waypoints={n}", f"reshaping.delta={delta!r}"]
+        r = run_isolated(_sim_run, timeout, scenario=None, overrides=overrides,
+                         integrator=None, accuracy=None, duration=duration)
+        row = dict(N=n, delta=delta, lam=lam,
+                   pdnn_rk3_steps_per_s=1.0 / rq.rk3_stable_step(qp.H, lam),
+                   status=r.get("status"))
+        row.update(_scaling_fields(r))
+        rows_n.append(row)
+    rows_rbf = []
+    for p in rbf_centres_q:
+        r = run_isolated(_sim_run, timeout, scenario=None,
+                         overrides=[f"controller.rbf_centres_q={p}"], integrator=None,
+                         accuracy=None, duration=duration)
+        row = dict(rbf_centres_q=p, nodes_DGd=p * p * 16, nodes_C=p * p * 64,
+                   status=r.get("status"))
+        row.update(_scaling_fields(r))
+        rows_rbf.append(row)
+    return dict(duration=duration, waypoints=rows_n, rbf=rows_rbf)
+
+
+def _scaling_fields(r: dict) -> dict:
+    if r.get("status") != "ok":
+        return dict(reached_t=r.get("reached_t"), error=r.get("error"))
+    return dict(wall_s=r["wall_s"], real_time_factor=r["real_time_factor"],
+                steps=r["stats"]["steps"],
+                derivative_evaluations=r["stats"]["derivative_evaluations"],
+                peak_rss_mb=r["peak_rss_mb"], settling_ok=r["settling_ok"],
+                barrier_ok=r["barrier_ok"])

@@ -1,0 +1,54 @@
+"""Smoke tests of the benchmark library on tiny horizons: correctness facts, never timings."""
+
+import numpy as np
+
+from drake_exo import benchmarks as bm
+
+
+def test_floor_run_in_a_child_process_reports_its_own_statistics():
+    r = bm.run_isolated(bm.floor_run, 120.0, duration=0.2)
+    assert r["status"] == "ok", r
+    assert r["sim_time_s"] == 0.2 and r["wall_s"] > 0
+    assert r["stats"]["name"] == "runge_kutta3" and r["stats"]["accuracy"] == 1e-4
+    assert r["stats"]["steps"] >= 20  # max_step_size 0.01 over 0.2 s
+    assert r["stats"]["derivative_evaluations"] >= r["stats"]["steps"]
+    assert r["peak_rss_mb"] > 0
+
+
+def test_errors_in_the_child_are_reported_not_raised():
+    r = bm.run_isolated(bm.floor_run, 120.0, scenario="no_such_scenario")
+    assert r["status"] == "error" and "no such scenario file" in r["error"]
+
+
+def test_trajectory_errors_are_zero_against_itself_and_see_a_shift():
+    t = np.arange(0.0, 1.0, 0.01)
+    run = dict(t=t, q=np.c_[np.sin(t), np.cos(t)], weights=np.ones((5, 3)))
+    same = bm.trajectory_errors(run, run)
+    assert same["q_max_error"] == 0.0 and same["weights_max_rel_error"] == 0.0
+    shifted = dict(run, q=run["q"] + 1e-3, weights=run["weights"] * 1.01)
+    err = bm.trajectory_errors(shifted, run)
+    assert np.isclose(err["q_max_error"], 1e-3) and np.isclose(err["weights_max_rel_error"],
+                                                                0.01)
+
+
+def test_settling_report_applies_the_two_thresholds():
+    t = np.arange(0.0, 3.0, 0.01)
+    gap = np.where(t < 1.0, 1.0, 0.0)
+    gap[(t >= 1.0) & (t < 1.5)] = 0.015  # <= 2 % after 0.5 s ...
+    gap[(t >= 1.5) & (t < 2.0)] = 5e-5   # ... and <= 1e-4 at the end of the full window
+    ok = bm.settling_report(t, gap, [(0.5, 2.0, True)])
+    assert ok[0]["ok"] and ok[0]["final_gap"] == 5e-5
+    gap[(t >= 1.5) & (t < 2.0)] = 3e-4
+    assert not bm.settling_report(t, gap, [(0.5, 2.0, True)])[0]["ok"]
+    # A window cut short by a re-latch needs only the 2 % criterion.
+    assert bm.settling_report(t, gap, [(0.5, 2.0, False)])[0]["ok"]
+
+
+def test_reshaping_solves_agree_with_the_exact_optimum():
+    b3 = bm.reshaping_solves(repeats=3)
+    rows = {r["solver"].split(" (")[0]: r for r in b3["rows"]}
+    assert rows["osqp"]["error_m"] < 1e-8 and rows["clarabel"]["error_m"] < 1e-8
+    pdnn = [r for r in b3["rows"] if r["solver"].startswith("PDNN")]
+    assert len(pdnn) == 2 and pdnn[1]["network_time_s"] > pdnn[0]["network_time_s"]
+    assert pdnn[0]["network_time_s"] <= b3["settling_time"] + 0.01  # settles as designed
+    assert b3["paper_s"] == {"pdnn": 0.018, "traditional": 0.3}
