@@ -36,13 +36,15 @@ def _print_b1(b1):
         print(f"  closed loop: {run.get('status')} {run.get('error', '')}")
         return
     print(f"  {'':14s} {'wall s':>8s} {'RTF':>7s} {'steps':>8s} {'deriv evals':>12s} "
-          f"{'peak RSS MB':>12s}")
+          f"{'µs/eval':>8s} {'peak RSS MB':>12s}")
     for name, r in (("closed loop", run), ("floor", floor)):
         if r.get("status") == "ok":
+            evals = r["stats"]["derivative_evaluations"]
             print(f"  {name:14s} {r['wall_s']:8.2f} {r['real_time_factor']:7.2f} "
-                  f"{r['stats']['steps']:8d} {r['stats']['derivative_evaluations']:12d} "
+                  f"{r['stats']['steps']:8d} {evals:12d} {1e6 * r['wall_s'] / evals:8.1f} "
                   f"{r['peak_rss_mb']:12.0f}")
-    print(f"  wall ratio closed loop / floor: {_fmt(b1.get('wall_ratio_to_floor'), '.1f')}")
+    print(f"  wall ratio closed loop / floor: {_fmt(b1.get('wall_ratio_to_floor'), '.1f')} "
+          f"(peak RSS: the child process's ru_maxrss)")
     print(f"  barrier: max ‖z1‖ = {run['max_z1_norm']:.4f} < k_d = {run['k_d']} "
           f"({'ok' if run['barrier_ok'] else 'BROKEN'}); settling criterion "
           f"({'ok' if run['settling_ok'] else 'FAILED'}) over {len(run['settling'])} windows")

@@ -114,13 +114,17 @@ def settling_report(t: np.ndarray, gap: np.ndarray, latches: list[tuple[float, f
                     ) -> list[dict]:
     """The settling criterion per latched window from logged gap samples.
 
-    ``latches`` are (t_i, end) pairs: the latch time and when the window ended (its t_f, or
-    the next latch). Per window: the largest gap on [t_i + 0.5 s, end) (must be <= 2 %) and,
-    if the window lasted its full length, the gap at its last sample (must be <= 1e-4).
+    ``latches`` are (t_i, end, full) triples: the latch time, when the window ended (its t_f,
+    or the next latch) and whether it lasted its full Δt within the run. Per window: the
+    largest gap on [t_i + 0.5 s, end) (must be <= 2 %; a window re-latched at 0.5 s is judged
+    at its last sample) and, if it lasted, the gap at its last sample (must be <= 1e-4).
     """
     rows = []
+    step = float(np.min(np.diff(t))) if len(t) > 1 else 0.0
     for t_i, end, full in latches:
-        settled = (t >= t_i + SETTLING["within_s"]) & (t < end - 1e-9)
+        # From 0.5 s after the latch, or (a window re-latched at 0.5 s) its last sample.
+        start = min(t_i + SETTLING["within_s"], end - step)
+        settled = (t >= start - 1e-9) & (t < end - 1e-9)
         row = dict(t_i=t_i, end=end, full_window=full,
                    max_gap_after_0_5s=float(gap[settled].max()) if settled.any() else None)
         if full:
@@ -135,12 +139,13 @@ def settling_report(t: np.ndarray, gap: np.ndarray, latches: list[tuple[float, f
 
 
 def _windows_from_run(t, gap, window, latch_times):
-    """(t_i, end, lasted its full window) per latch."""
+    """(t_i, end, lasted its full window within the run) per latch."""
     out = []
     for k, t_i in enumerate(latch_times):
         t_f = t_i + window
         nxt = latch_times[k + 1] if k + 1 < len(latch_times) else math.inf
-        out.append((float(t_i), float(min(t_f, nxt)), bool(nxt >= t_f - 1e-9)))
+        end = min(t_f, nxt, float(t[-1]) + 1e-9)
+        out.append((float(t_i), float(end), bool(nxt >= t_f - 1e-9 and t_f <= t[-1] + 1e-9)))
     return out
 
 

@@ -50,6 +50,8 @@ class ImpedanceModel(LeafSystem):
         self._inv_m = 1.0 / np.asarray(config.inertia, dtype=float)
         self._d = np.asarray(config.damping, dtype=float)
         self._k = np.asarray(config.stiffness, dtype=float)
+        self._gains = (tuple(self._inv_m.tolist()), tuple(self._d.tolist()),
+                       tuple(self._k.tolist()))
         x0 = np.asarray(initial_position, dtype=float)
         if x0.shape != (2,):
             raise ValueError(f"initial_position must have 2 entries, got {initial_position}")
@@ -88,11 +90,16 @@ class ImpedanceModel(LeafSystem):
         return context.get_continuous_state_vector().get_value()
 
     def _acceleration(self, context) -> np.ndarray:
-        """ẍ_r = ẍ_d + M⁻¹(F_h − D(ẋ_r − ẋ_d) − K(x_r − x_d)), from (8)."""
-        s = self._state(context)
-        return self._xddot_d.Eval(context) + self._inv_m * (
-            self._f_h.Eval(context) - self._d * (s[2:] - self._xdot_d.Eval(context))
-            - self._k * (s[:2] - self._x_d.Eval(context)))
+        """ẍ_r = ẍ_d + M⁻¹(F_h − D(ẋ_r − ẋ_d) − K(x_r − x_d)), from (8), per task axis
+        (scalar arithmetic: numpy's per-call cost would dominate on 2-vectors)."""
+        x_r0, x_r1, v_r0, v_r1 = self._state(context).tolist()
+        x_d0, x_d1 = self._x_d.Eval(context).tolist()
+        v_d0, v_d1 = self._xdot_d.Eval(context).tolist()
+        a_d0, a_d1 = self._xddot_d.Eval(context).tolist()
+        f0, f1 = self._f_h.Eval(context).tolist()
+        (m0, m1), (d0, d1), (k0, k1) = self._gains
+        return np.array([a_d0 + m0 * (f0 - d0 * (v_r0 - v_d0) - k0 * (x_r0 - x_d0)),
+                         a_d1 + m1 * (f1 - d1 * (v_r1 - v_d1) - k1 * (x_r1 - x_d1))])
 
     def _calc_acceleration(self, context, value: AbstractValue) -> None:
         value.set_value(self._acceleration(context))
