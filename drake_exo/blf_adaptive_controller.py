@@ -388,7 +388,13 @@ class BLFAdaptiveController(LeafSystem):
         self._W_ref_flat = (None if c.leakage_target != "initial"
                             else x0[:self._n_weights].copy())
         self._sign_width = float(c.sign_width)
+        self._neg_limits = -self.effort_limits
         self._use_observer = bool(c.observer)
+        # (slice, shape) of each weight block and the slices of the filter states, looked
+        # up once here instead of at every evaluation.
+        self._blocks = tuple((self.state_slices[k], shapes[k]) for k in weights)
+        self._sl_z, self._sl_v, self._sl_u = (self.state_slices[k]
+                                              for k in ("z_hat", "v_f", "u_f"))
 
         state_index = self.DeclareContinuousState(BasicVector(x0))
         self._state_port = self.DeclareVectorInputPort("state", 2 * _N)
@@ -416,28 +422,28 @@ class BLFAdaptiveController(LeafSystem):
 
     def _compute(self, v: _Values, x: np.ndarray, y: np.ndarray, q_r, qdot_r, qddot_r,
                  tau_e) -> None:
-        sl, sh = self.state_slices, self.state_shapes
-        q, qd = y[:_N], y[_N:]
+        (sl_D, sh_D), (sl_C, sh_C), (sl_G, sh_G), (sl_d, sh_d) = self._blocks
+        qd = y[_N:]
         z1, z1dot, alpha1, alpha1dot, z2, csc2 = blf.tracking_terms(
-            q, qd, q_r, qdot_r, qddot_r, self.k_d, self.K1)
-        qdd_f = (qd - x[sl["v_f"]]) / self.T_f
+            y[:_N], qd, q_r, qdot_r, qddot_r, self.k_d, self.K1)
+        qdd_f = (qd - x[self._sl_v]) * (1.0 / self.T_f)
         S_DG = self.lattice_DG.features(np.concatenate((y, z1)))   # Z_D = Z_G = [q, q̇, z1]
         S_C = self.lattice_C.features(np.concatenate((y, qdd_f, z1)))  # [q, q̇, q̈_f, z1]
-        M_hat = (S_DG @ x[sl["W_D"]].reshape(sh["W_D"])).reshape(_N, _N)   # (49)
-        C_hat = (S_C @ x[sl["W_C"]].reshape(sh["W_C"])).reshape(_N, _N)    # (50)
-        G_hat = S_DG @ x[sl["W_G"]].reshape(sh["W_G"])                      # (51)
-        f_hat = (blf.observer_output(x[sl["z_hat"]], qd, self.K_d) if self._use_observer
+        M_hat = (S_DG @ x[sl_D].reshape(sh_D)).reshape(_N, _N)   # (49)
+        C_hat = (S_C @ x[sl_C].reshape(sh_C)).reshape(_N, _N)    # (50)
+        G_hat = S_DG @ x[sl_G].reshape(sh_G)                      # (51)
+        f_hat = (blf.observer_output(x[self._sl_z], qd, self.K_d) if self._use_observer
                  else np.zeros(_N))
         tau = blf.control_torque(z1, z2, csc2, self.K2, self.Kr, M_hat, C_hat, G_hat,
                                  alpha1, alpha1dot, f_hat, tau_e, self._sign_width)
-        tau_a = np.minimum(np.maximum(tau, -self.effort_limits), self.effort_limits)
+        tau_a = np.minimum(np.maximum(tau, self._neg_limits), self.effort_limits)
         S_d = self.lattice_d.features(np.concatenate((y, tau_a)))  # Z_d = [q, q̇, τ_a]
         v.z1, v.z1dot, v.z2, v.alpha1, v.alpha1dot, v.qdd_f = z1, z1dot, z2, alpha1, \
             alpha1dot, qdd_f
         v.S_DG, v.S_C, v.S_d, v.M_hat, v.C_hat, v.G_hat = S_DG, S_C, S_d, M_hat, C_hat, G_hat
         v.f_hat, v.tau, v.tau_applied, v.tau_e, v.qdot, v.x = f_hat, tau, tau_a, tau_e, qd, x
-        v.Wd_S = S_d @ x[sl["W_d"]].reshape(sh["W_d"])                      # (52)
-        v.residual = x[sl["u_f"]] - M_hat @ qdd_f - C_hat @ qd - G_hat
+        v.Wd_S = S_d @ x[sl_d].reshape(sh_d)                      # (52)
+        v.residual = x[self._sl_u] - (M_hat @ qdd_f + C_hat @ qd + G_hat)
 
     def _inputs(self, context):
         return (self._state_port.Eval(context), self._q_r.Eval(context),
@@ -470,9 +476,10 @@ class BLFAdaptiveController(LeafSystem):
         out = derivatives.get_mutable_vector().get_mutable_value()
         nw = self._n_weights
         z2 = v.z2
+        z2c = z2[:, None]
         blocks = [
-            (sl["W_D"].start, sh["W_D"], v.S_DG, g_D * np.outer(z2, v.alpha1dot).ravel()),
-            (sl["W_C"].start, sh["W_C"], v.S_C, g_C * np.outer(z2, v.alpha1).ravel()),
+            (sl["W_D"].start, sh["W_D"], v.S_DG, g_D * (z2c * v.alpha1dot).ravel()),
+            (sl["W_C"].start, sh["W_C"], v.S_C, g_C * (z2c * v.alpha1).ravel()),
             (sl["W_G"].start, sh["W_G"], v.S_DG, g_G * z2)]
         if self._use_observer:
             f_dis = self._f_dis.Eval(context) if self.oracle else v.residual

@@ -15,13 +15,15 @@ current time t_i: the live deformation (if any) is frozen into the base trajecto
 segment is sampled from that base, and v is reset to 0 (zero
 deformation, zero duals), so the reference is continuous. The first check at or after t_f
 ends the window; from then on v̇ = 0 (the network is idle and costs an explicit integrator
-nothing). The same check holds the network still once it has converged: when the residual
-bound on its relative gap, κ‖r‖ / (‖Φ‖ − κ‖r‖) with r the LVI residual (25) of both axes,
-Φ the primal part of v and κ = ‖H⁻¹‖₂, is at most ``freeze_tolerance``, the window is marked
-settled and v̇ = 0 until the next latch. Without an active bound, r = −H(v − v*), so the
-bound is a true bound on ‖Φ − Φ*‖ / ‖Φ*‖ (with a bound active it is the same estimate;
-tests compare it with the exact optimum). The stiff network then stops limiting explicit
-integrator steps. Windows that would end after ``duration`` follow ``past_end_policy``.
+nothing). The same check holds the network still once it has converged: when its relative
+gap to the window's exact optimum (the ``gap`` output, ‖x̃ − x̃*‖ / ‖x̃* − x_d‖) is at most
+``freeze_tolerance``, the window is marked settled and v̇ = 0 until the next latch, so the
+stiff network stops limiting explicit integrator steps. This is a simulation device, not part
+of the network: it reads the exact optimum the window keeps for verification. (A test the
+network could run itself, the residual bound κ‖r‖ / (‖Φ‖ − κ‖r‖) of ``gap_bound`` with r the
+LVI residual (25) and κ = ‖H⁻¹‖₂, is a true bound without an active bound, but integration
+noise in the fast modes keeps it far above the gap at the accuracies used here.) Windows that
+would end after ``duration`` follow ``past_end_policy``.
 
 Output: x_d = base + Φ(t) on [t_i, t_f], where base = x_d* + frozen deformations and Φ(t) is
 the degree N−1 Bezier curve whose control points are the PDNN's primal waypoints, clipped to
@@ -83,9 +85,9 @@ class ReshapingConfig:
     #: A window ending after the run: "skip" does not latch it, "run_past" latches it anyway
     #: (the reference stays defined past the end).
     past_end_policy: str = "skip"
-    #: The PDNN is held still (v̇ = 0) once the residual bound on its relative gap to the
-    #: optimum is at most this (checked every ``check_period``; module docstring); 0 never
-    #: holds it. The default meets the steady-state gap of 1e-4.
+    #: The PDNN is held still (v̇ = 0) once its relative gap to the window's exact optimum is
+    #: at most this (checked every ``check_period``; module docstring); 0 never holds it.
+    #: The default is the steady-state gap of the settling criterion, 1e-4.
     freeze_tolerance: float = 1e-4
 
     @property
@@ -168,6 +170,7 @@ class TrajectoryReshaper(LeafSystem):
         self._lam = self._qp.lambda_for(config.settling_time)
         self._n = n_way + 4
         self._Ht = self._qp.H.T.copy()
+        self._I_minus_Ht = np.eye(self._n) - self._Ht
         self._lam_I_plus_H = self._lam * (np.eye(self._n) + self._qp.H)
         self._bezier = BezierBasis(n_way)
         self._offsets = config.delta * np.arange(n_way)
@@ -255,8 +258,8 @@ class TrajectoryReshaper(LeafSystem):
             out[:] = 0.0
             return
         v = self._v(context)
-        # (27) for both axes as rows: (I + Hᵀ)e is row e(I + H).
-        e = np.minimum(np.maximum(v - (v @ self._Ht + window.mu), window.lower),
+        # (27) for both axes as rows: v − Hv is row v(I − Hᵀ), (I + Hᵀ)e is row e(I + H).
+        e = np.minimum(np.maximum(v @ self._I_minus_Ht - window.mu, window.lower),
                        window.upper) - v
         np.matmul(e, self._lam_I_plus_H, out=out.reshape(2, self._n))
 
@@ -303,7 +306,7 @@ class TrajectoryReshaper(LeafSystem):
         if ended:
             changes["active"] = False
         elif (window.active and not window.settled and cfg.freeze_tolerance > 0
-                and self._gap_bound(self._v(context), window) <= cfg.freeze_tolerance):
+                and self._gap(self._v(context), window) <= cfg.freeze_tolerance):
             changes.update(settled=True, settled_at=t)
         if changes:
             abstract.set_value(dataclasses.replace(window, **changes))
@@ -365,6 +368,9 @@ class TrajectoryReshaper(LeafSystem):
         if not window.active:
             output.SetAtIndex(0, 0.0)
             return
-        n = self._config.num_waypoints
-        phi_err = self.pdnn_state(context)[:, :n] - (window.x_opt - window.x_d)
-        output.SetAtIndex(0, float(np.linalg.norm(phi_err)) * window.gap_scale)
+        output.SetAtIndex(0, self._gap(self._v(context), window))
+
+    def _gap(self, v: np.ndarray, window: ReshapingWindow) -> float:
+        """‖x̃ − x̃*‖ / ‖x̃* − x_d‖ of the live window (the ``gap`` output)."""
+        phi_err = v[:, :self._config.num_waypoints] - (window.x_opt - window.x_d)
+        return float(np.linalg.norm(phi_err)) * window.gap_scale

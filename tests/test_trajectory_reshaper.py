@@ -58,8 +58,10 @@ def test_zero_force_gives_the_desired_trajectory_exactly():
 
 
 def test_pdnn_converges_to_the_exact_optimum_and_lyapunov_never_grows():
-    """Theorem 3 on the simulated state: gap <= 2 % by 0.5 s, <= 1e-4 later, ‖v − v*‖ ↓."""
-    config = ReshapingConfig(delta=0.2, relatch_interval=100.0)  # one 2 s window
+    """Theorem 3 on the simulated state: gap <= 2 % by 0.5 s, <= 1e-4 later, ‖v − v*‖ ↓
+    (the network's own dynamics: never held still)."""
+    config = ReshapingConfig(delta=0.2, relatch_interval=100.0,  # one 2 s window
+                             freeze_tolerance=0.0)
     t_i = 0.3
     simulator, reshaper = _build(config, [0.0, t_i, 100.0],
                                  [[0.0, 0.0], [10.0, -6.0], [10.0, -6.0]])
@@ -228,8 +230,8 @@ def test_active_bound_holds_on_the_optimum_and_on_the_output():
 
 
 def test_converged_network_is_held_still_and_its_gap_bound_holds():
-    """freeze_tolerance: the residual bound is >= the true gap, the network freezes once the
-    bound is <= 1e-4 (so the gap is too), and v̇ = 0 from then on."""
+    """freeze_tolerance: the network freezes once its gap is <= 1e-4 (not before 0.5 s) and
+    v̇ = 0 from then on; the residual bound of gap_bound is >= the true gap."""
     config = ReshapingConfig(delta=0.2, relatch_interval=100.0)  # one 2 s window
     t_i = 0.3
     simulator, reshaper = _build(config, [0.0, t_i, 100.0],
