@@ -3,7 +3,9 @@
 State (in the Context):
 
 - continuous: v, 2 × (N + 4): per task axis [Φ (N waypoint deformations [m]); y (4 scaled
-  duals)], axis x first. The QP is scaled as documented in `drake_exo.reshaping_qp`.
+  duals)], axis x first, stored times ``STATE_SCALE`` (= 100: Φ in cm) so that the
+  integrator's error control resolves it (``pdnn_state`` returns v itself). The QP is scaled
+  as documented in `drake_exo.reshaping_qp`.
 - abstract: a `ReshapingWindow` — the latched t_i, the segment x_d of the current desired
   trajectory at the N waypoints, F̂_h = 1·f_h(t_i) (11), the PDNN's μ and bounds, the exact
   optimum (KKT, or OSQP when a bound is active) and earlier, frozen deformations.
@@ -43,14 +45,20 @@ from drake_exo.config_io import ConfigError, check_nonnegative, check_positive
 from drake_exo.desired_trajectory import DesiredTrajectory
 from drake_exo.reshaping_qp import BezierBasis, QpSolver, ScaledReshapingQp, lvi_residual
 
-__all__ = ["LATCH_ON", "PAST_END_POLICIES", "ReshapingConfig", "ReshapingWindow",
-           "TrajectoryReshaper"]
+__all__ = ["LATCH_ON", "PAST_END_POLICIES", "STATE_SCALE", "ReshapingConfig",
+           "ReshapingWindow", "TrajectoryReshaper"]
 
 #: What to do with a window that would end after the run's duration.
 PAST_END_POLICIES = ("skip", "run_past")
 #: When a push latches a window (``ReshapingConfig.latch_on``).
 LATCH_ON = ("push", "onset")
 _EPS = 1e-9
+#: The continuous state holds v × STATE_SCALE. Drake's error control is absolute for states
+#: below 1 in magnitude, and the deformations are ~1e-2 m: unscaled, the PDNN would be
+#: resolved to ~accuracy / 1e-2 relative, far from its own 1e-4 steady-state gap (measured at
+#: accuracy 1e-4: a full window's final gap 8.3e-4 unscaled, 9.5e-5 with ×100, and 5 % fewer
+#: steps since integration noise in the stiff modes no longer rejects steps).
+STATE_SCALE = 100.0
 
 
 @dataclasses.dataclass
@@ -171,7 +179,8 @@ class TrajectoryReshaper(LeafSystem):
         self._n = n_way + 4
         self._Ht = self._qp.H.T.copy()
         self._I_minus_Ht = np.eye(self._n) - self._Ht
-        self._lam_I_plus_H = self._lam * (np.eye(self._n) + self._qp.H)
+        self._scale = float(STATE_SCALE)
+        self._lam_I_plus_H = self._scale * self._lam * (np.eye(self._n) + self._qp.H)
         self._bezier = BezierBasis(n_way)
         self._offsets = config.delta * np.arange(n_way)
         self._free = np.ones(n_way)
@@ -222,11 +231,12 @@ class TrajectoryReshaper(LeafSystem):
 
     def pdnn_state(self, context) -> np.ndarray:
         """v, shape (2, N + 4) (a copy)."""
-        return context.get_continuous_state_vector().CopyToVector().reshape(2, self._n)
+        return self._v(context).copy()
 
     def _v(self, context) -> np.ndarray:
-        """v, shape (2, N + 4): a read-only view of the context's state."""
-        return context.get_continuous_state_vector().get_value().reshape(2, self._n)
+        """v, shape (2, N + 4), from the context's state (which holds v × STATE_SCALE)."""
+        return context.get_continuous_state_vector().get_value().reshape(2, self._n) * (
+            1.0 / self._scale)
 
     def _residuals(self, v: np.ndarray, window: ReshapingWindow) -> np.ndarray:
         """The LVI residual (25) per axis, ‖P_Ω(v − (Hv + μ)) − v‖, shape (2,)."""
