@@ -302,8 +302,10 @@ def _grid_run(progress, scenario, overrides, integrator, accuracy, duration,
 
     sc = _load(scenario, overrides)
     config = _copy_config(sc.simulator)
-    config.integration_scheme = integrator
-    config.accuracy = accuracy
+    if integrator is not None:
+        config.integration_scheme = integrator
+    if accuracy is not None:
+        config.accuracy = accuracy
     exo = build_diagram(sc)
     simulator = Simulator(exo.diagram)
     ApplySimulatorConfig(config, simulator)
@@ -445,10 +447,11 @@ def reshaping_solves(repeats: int = 2000, f_h=(10.0, -6.0), t_i: float = 3.0) ->
 def scaling(duration: float = 5.0, waypoints=(7, 11, 21, 41), rbf_centres_q=(1, 2, 4),
             window: float = 1.0, timeout: float = 300.0) -> dict:
     """B4: wall time of the default scenario (first ``duration`` s, which hold the first
-    push) against N (δ = window / (N − 1), so Δt stays ``window``) and against the RBF
-    lattice (``controller.rbf_centres_q`` points along each joint-angle input: 1, 2, 4 give
-    a quarter, Table II's and four times the nodes). Also the PDNN's RK3 stability step,
-    which sets the explicit steps per second while a window is live."""
+    push; advanced on the 0.01 s sample grid of ``_grid_run``, so a capped run reports the
+    simulated time it reached) against N (δ = window / (N − 1), so Δt stays ``window``) and
+    against the RBF lattice (``controller.rbf_centres_q`` points along each joint-angle
+    input: 1, 2, 4 give a quarter, Table II's and four times the nodes). Also the PDNN's RK3
+    stability step, which sets the explicit steps per second while a window is live."""
     from drake_exo import reshaping_qp as rq
     from drake_exo.trajectory_reshaper import ReshapingConfig
 
@@ -459,7 +462,7 @@ def scaling(duration: float = 5.0, waypoints=(7, 11, 21, 41), rbf_centres_q=(1, 
         qp = rq.ScaledReshapingQp(n, base.alpha)
         lam = qp.lambda_for(base.settling_time)
         overrides = [f"reshaping.num_waypoints={n}", f"reshaping.delta={delta!r}"]
-        r = run_isolated(_sim_run, timeout, scenario=None, overrides=overrides,
+        r = run_isolated(_grid_run, timeout, scenario=None, overrides=overrides,
                          integrator=None, accuracy=None, duration=duration)
         row = dict(N=n, delta=delta, lam=lam,
                    pdnn_rk3_steps_per_s=1.0 / rq.rk3_stable_step(qp.H, lam),
@@ -468,7 +471,7 @@ def scaling(duration: float = 5.0, waypoints=(7, 11, 21, 41), rbf_centres_q=(1, 
         rows_n.append(row)
     rows_rbf = []
     for p in rbf_centres_q:
-        r = run_isolated(_sim_run, timeout, scenario=None,
+        r = run_isolated(_grid_run, timeout, scenario=None,
                          overrides=[f"controller.rbf_centres_q={p}"], integrator=None,
                          accuracy=None, duration=duration)
         row = dict(rbf_centres_q=p, nodes_DGd=p * p * 16, nodes_C=p * p * 64,
@@ -481,8 +484,5 @@ def scaling(duration: float = 5.0, waypoints=(7, 11, 21, 41), rbf_centres_q=(1, 
 def _scaling_fields(r: dict) -> dict:
     if r.get("status") != "ok":
         return dict(reached_t=r.get("reached_t"), error=r.get("error"))
-    return dict(wall_s=r["wall_s"], real_time_factor=r["real_time_factor"],
-                steps=r["stats"]["steps"],
-                derivative_evaluations=r["stats"]["derivative_evaluations"],
-                peak_rss_mb=r["peak_rss_mb"], settling_ok=r["settling_ok"],
-                barrier_ok=r["barrier_ok"])
+    return {k: r[k] for k in ("wall_s", "real_time_factor", "steps", "derivative_evaluations",
+                              "peak_rss_mb")}
