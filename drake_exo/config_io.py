@@ -35,6 +35,14 @@ def _fields_of(schema) -> dict[str, object] | None:
     return None
 
 
+def _is_float_literal(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return text.strip().lower() not in ("nan", "inf", "-inf", "+inf", "infinity", "-infinity")
+
+
 def _check(schema, data, path: str, source: str) -> None:
     fields = _fields_of(schema)
     if fields is not None:
@@ -78,6 +86,8 @@ def _check(schema, data, path: str, source: str) -> None:
                 errors.append(e.reason)
         raise ConfigError(source, path, "; ".join(errors))
     if schema is float:
+        if isinstance(data, str) and _is_float_literal(data):
+            return  # YAML 1.1 reads 1e-4 (no dot) as a string; Drake converts it
         if isinstance(data, bool) or not isinstance(data, (int, float)):
             raise ConfigError(source, path, f"expected a number, got {data!r}")
     elif schema is int:

@@ -60,6 +60,13 @@ def test_overrides_change_one_field():
     assert scenario.subject.name == "subject1"
 
 
+def test_exponent_without_dot_is_a_number():
+    """YAML 1.1 reads 1e-4 as a string; the scenario accepts it as the number it means."""
+    scenario = load_scenario(None, ["simulator.accuracy=1e-5", "reshaping.alpha=2e-4"])
+    assert scenario.simulator.accuracy == 1e-5
+    assert scenario.reshaping.alpha == 2e-4
+
+
 def test_bad_override_is_named():
     with pytest.raises(ConfigError, match=r"controller\.kd"):
         load_scenario(None, ["controller.kd=0.25"])
