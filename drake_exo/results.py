@@ -104,7 +104,8 @@ def pdnn_max_gap(result: RunResult) -> float:
     starts = latch_times(t, gap)
     ends = np.append(starts[1:], np.inf)[: len(starts)]
     for start, end in zip(starts, ends, strict=True):
-        settled |= (t >= start + config.settling_time) & (t < min(end, start + config.window))
+        after = t > start + config.settling_time + 1e-9  # the exact network is at 2 % at T
+        settled |= after & (t < min(end, start + config.window))
     return float(np.max(gap[settled])) if np.any(settled) else 0.0
 
 

@@ -334,12 +334,14 @@ RESIDUAL_DECAY = 0.1
 def pdnn_claims(scenario: Scenario, s: dict) -> tuple[list[Claim], dict, dict]:
     """Theorem 3 on every latched window: gap and residual of the PDNN (27).
 
-    The latch time t_i is the log sample *before* the gap's jump (a log sample records the
-    state before the update event at the same time; the gap one sample later equals the
-    exact network's value after one sample). ρ is the theorem's constant for the scaled
-    H of the reshaper: with no bound active P_Ω(v − (Hv + μ)) − v = −H(v − v*), so the
-    largest ρ valid for every v is σ_min(H)². Its rate λρ is a guarantee (a lower bound);
-    the exact linear rate λ·min Re eig((I + Hᵀ)H) is reported beside it.
+    The latch time t_i is the log sample *before* the gap's jump (``results.latch_times``:
+    a log sample records the state before the update event at the same time; the gap one
+    sample later equals the exact network's value after one sample).
+
+    ρ is the theorem's constant for the scaled H of the reshaper: with no bound active
+    P_Ω(v − (Hv + μ)) − v = −H(v − v*), so the largest ρ valid for every v is σ_min(H)².
+    Its rate λρ is a guarantee (a lower bound); the exact linear rate
+    λ·min Re eig((I + Hᵀ)H) is reported beside it.
     """
     from drake_exo import reshaping_qp as rq
     from drake_exo.results import latch_times
@@ -351,12 +353,10 @@ def pdnn_claims(scenario: Scenario, s: dict) -> tuple[list[Claim], dict, dict]:
     rho = float(np.linalg.svd(qp.H, compute_uv=False)[-1] ** 2)
     linear_rate = lam * rq.rate_spread(qp.H)[1]
     t_fine = rq.settling_units(cfg.num_waypoints, qp.beta, FINE_TOLERANCE) / lam
-    jumps = np.searchsorted(t, latch_times(t, gap) - 1e-9)
+    starts = latch_times(t, gap)  # the sample before each jump of the gap
     windows = []
-    for j, k in enumerate(jumps):
-        t_i = t[k - 1] if k > 0 else t[k]
-        end = min(t[jumps[j + 1] - 1] if j + 1 < len(jumps) else np.inf, t_i + cfg.window,
-                  t[-1])
+    for j, t_i in enumerate(starts):
+        end = min(starts[j + 1] if j + 1 < len(starts) else np.inf, t_i + cfg.window, t[-1])
         idx = np.flatnonzero((t > t_i + 1e-9) & (t <= end + 1e-9) & (gap > 0))
         if len(idx) < 2:
             continue
