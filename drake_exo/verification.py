@@ -577,12 +577,15 @@ def plot(v: Verification, out: Path) -> list[Path]:
         a1.semilogy(L["t"], L["comparison"], "k--", label="(V3(0) − Z/κ)e^{−κt} + Z/κ")
     a1.set(ylabel="V", title="Lyapunov functions (32), (38), (54)")
     a1.legend(fontsize=8)
-    a2.plot(L["t"], L["V3dot"], label="V̇3 (from the logged V3)")
+    a2.plot(L["t"], L["V3dot"], label=r"$\dot V_3$ (derivative of the logged $V_3$)")
+    title = r"(62): $\dot V_3 \leq -\kappa V_3 + Z$"
     if np.isfinite(L["kappa"]) and np.all(np.isfinite(L["V3"])):
-        a2.plot(L["t"], L["Z"] - L["kappa"] * L["V3"], "r--", label="−κV3 + Z (62)")
+        bound = L["Z"] - L["kappa"] * L["V3"]
+        a2.plot(L["t"], bound, "r--", label=r"$-\kappa V_3 + Z$")
         a2.set_ylim(np.nanmin(L["V3dot"]) * 1.5 - 1e-9,
                     max(np.nanmax(L["V3dot"]), 0.0) * 1.5 + 1e-9)
-    a2.set(xlabel="t [s]", ylabel="1/s")
+        title += f"; the bound is >= {np.nanmin(bound):.3g} (off scale if above)"
+    a2.set(xlabel="t [s]", ylabel="1/s", title=title)
     a2.legend(fontsize=8)
     fig.tight_layout()
     paths.append(out / "lyapunov.png")
