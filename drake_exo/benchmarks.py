@@ -100,11 +100,6 @@ def run_isolated(fn, timeout: float | None = None, **kwargs) -> dict:
 
 # --- B1 --------------------------------------------------------------------------------------
 
-def _copy_config(config):
-    from pydrake.systems.analysis import SimulatorConfig
-    return SimulatorConfig(**{f.name: getattr(config, f.name) for f in SimulatorConfig.__fields__})
-
-
 def _load(scenario: str | None, overrides: list[str]):
     from drake_exo.scenario import load_scenario
     return load_scenario(scenario, list(overrides))
@@ -214,11 +209,9 @@ def floor_run(progress=None, scenario=None, overrides=(), integrator=None, accur
     from drake_exo.kinematics import ArmKinematics
 
     sc = _load(scenario, overrides)
-    config = _copy_config(sc.simulator)
-    if integrator is not None:
-        config.integration_scheme = integrator
-    if accuracy is not None:
-        config.accuracy = accuracy
+    from drake_exo.simulation import simulator_config
+
+    config = simulator_config(sc, integrator, accuracy)
     end = sc.duration if duration is None else duration
     builder = DiagramBuilder()
     exo = AddExoskeletonPlant(builder, sc.subject, sc.source)
@@ -301,11 +294,9 @@ def _grid_run(progress, scenario, overrides, integrator, accuracy, duration,
     from drake_exo.diagram import build_diagram
 
     sc = _load(scenario, overrides)
-    config = _copy_config(sc.simulator)
-    if integrator is not None:
-        config.integration_scheme = integrator
-    if accuracy is not None:
-        config.accuracy = accuracy
+    from drake_exo.simulation import simulator_config
+
+    config = simulator_config(sc, integrator, accuracy)
     exo = build_diagram(sc)
     simulator = Simulator(exo.diagram)
     ApplySimulatorConfig(config, simulator)

@@ -17,7 +17,7 @@ from pydrake.systems.primitives import LogVectorOutput
 from drake_exo.diagram import ExoDiagram, build_diagram
 from drake_exo.scenario import Scenario
 
-__all__ = ["LOGGED_PORTS", "RunResult", "simulate"]
+__all__ = ["LOGGED_PORTS", "RunResult", "simulate", "simulator_config"]
 
 #: Exported ports of the Fig. 2 diagram that a run records.
 LOGGED_PORTS = ("state", "q_r", "qdot_r", "x_d", "x_r", "F_h", "F_measured", "tau",
@@ -64,8 +64,9 @@ class _Progress:
             print(file=sys.stderr)
 
 
-def _simulator_config(scenario: Scenario, integrator: str | None,
-                      accuracy: float | None) -> SimulatorConfig:
+def simulator_config(scenario: Scenario, integrator: str | None = None,
+                     accuracy: float | None = None) -> SimulatorConfig:
+    """A copy of the scenario's SimulatorConfig with the command line's overrides."""
     config = SimulatorConfig(**{f.name: getattr(scenario.simulator, f.name)
                                 for f in SimulatorConfig.__fields__})
     if integrator is not None:
@@ -92,7 +93,7 @@ def simulate(scenario: Scenario, *, integrator: str | None = None,
                                      weights_log_period)
     root = builder.Build()
     simulator = Simulator(root)
-    config = _simulator_config(scenario, integrator, accuracy)
+    config = simulator_config(scenario, integrator, accuracy)
     ApplySimulatorConfig(config, simulator)
     context = simulator.get_mutable_context()
     plant_context = exo.plant.GetMyMutableContextFromRoot(context)
