@@ -9,6 +9,7 @@ import pytest
 
 from drake_exo.cli import main
 from drake_exo.diagram import BLOCKS
+from drake_exo.figures import FIGURES
 from drake_exo.results import SUMMARY_KEYS, summarize
 from drake_exo.scenario import SCENARIOS_DIR, load_scenario
 from drake_exo.simulation import simulate
@@ -91,7 +92,7 @@ def test_cli_simulate_writes_results(tmp_path):
     assert summary["sim_time_s"] == 1.2
     for png in (out / "figures").glob("*.png"):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5000
-    assert len(list((out / "figures").glob("*.png"))) == 7
+    assert {png.name for png in (out / "figures").glob("*.png")} == set(FIGURES)
     with np.load(out / "signals.npz") as signals:
         assert signals["t"][-1] == pytest.approx(1.2)
         assert signals["adaptive_state"].shape[1] == 1542
