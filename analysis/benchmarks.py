@@ -1,4 +1,4 @@
-"""Benchmarks B1-B4 of the closed loop (issue 7): prints a table, writes JSON and a PNG.
+"""Benchmarks B1-B5 of the closed loop (issue 7): prints a table, writes JSON and a PNG.
 
     python analysis/benchmarks.py --out DIR            # full: 20 s runs (tens of minutes)
     python analysis/benchmarks.py --out DIR --quick    # short horizons (a few minutes)
@@ -6,7 +6,9 @@
 
 B1 the default scenario beside the floor (the plant under a trivial Python PD), B2 wall time
 against error per integrator and accuracy (``work_precision.png``), B3 one reshaping solve per
-solver in µs, B4 wall time against N and the number of RBF nodes. Every run is a fresh child
+solver in µs, B4 wall time against N and the number of RBF nodes, B5 a lower bound on the
+closed loop's wall time (the reshaper's RK3 steps alone × the C++ cost of one RK3 step at the
+closed loop's state sizes) and the real-time factor it caps. Every run is a fresh child
 process (its own peak memory, ru_maxrss); capped runs are reported as capped. Library code:
 ``drake_exo.benchmarks``.
 """
@@ -23,6 +25,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from drake_exo import benchmarks as bm
+
+#: The benchmarks ``--only`` may name.
+BENCHMARKS = ("B1", "B2", "B3", "B4", "B5")
 
 
 def _fmt(value, spec=".3g"):
@@ -113,17 +118,63 @@ def _print_b4(b4):
         print(f"  RBF {r['nodes_DGd']:4d}/{r['nodes_C']:4d} nodes (D, G, d / C): {tail}")
 
 
+def _print_b5(b5, b1=None):
+    r, o = b5["reshaper"], b5["overhead"]
+    print(f"\nB5 lower bound on the closed loop's wall time (default scenario, "
+          f"{_fmt(b5['duration'])} s)")
+    if r.get("status") != "ok" or not r.get("applicable"):
+        print(f"  not applicable: {r.get('reason') or r.get('status')} {r.get('error', '')}")
+        return
+    print(f"  {'':34s} {'steps':>8s} {'deriv evals':>12s} {'wall s':>8s} {'µs/step':>8s} "
+          f"{'peak RSS MB':>12s}")
+    print(f"  {'(a) reshaper alone (' + str(r['continuous_states']) + ' states)':34s} "
+          f"{r['steps']:8d} {r['derivative_evaluations']:12d} {r['wall_s']:8.2f} "
+          f"{1e6 * r['wall_s'] / r['steps']:8.1f} {r['peak_rss_mb']:12.0f}")
+    median = r["median_live_step_s"]
+    print(f"      {r['integrator']} at {r['accuracy']:g}: live {r['live_time_s']:.2f} s in "
+          f"{len(r['windows'])} windows; {r['live_steps']} live steps, "
+          f"{_fmt(r['live_steps_per_s'], '.0f')}/s, median "
+          f"{_fmt(None if median is None else 1e6 * median, '.1f')} µs")
+    print(f"      RK3 stability limit of the PDNN: h = {1e6 * r['rk3_stable_step_s']:.1f} µs, "
+          f"{1 / r['rk3_stable_step_s']:.0f} steps/s -> {r['stable_limit_steps']:.0f} steps "
+          f"while live")
+    if o.get("status") != "ok":
+        print(f"  (b) integrator overhead: {o.get('status')} {o.get('error', '')}")
+        return
+    sizes = " + ".join(str(n) for _, n in o["sizes"])
+    print(f"  {'(b) C++ Integrators (' + str(o['continuous_states']) + ' states)':34s} "
+          f"{o['steps']:8d} {round(o['derivative_evaluations_per_step'] * o['steps']):12d} "
+          f"{1e-6 * o['us_per_step'] * o['steps']:8.2f} {o['us_per_step']:8.1f} "
+          f"{o['peak_rss_mb']:12.0f}")
+    print(f"      sizes {sizes}, max step {o['max_step_size']:g} s; "
+          f"{1e3 * o['us_per_state_step']:.0f} ns per state per step; per repeat: "
+          + ", ".join(f"{u:.0f}" for u in o["us_per_step_all"]) + " µs/step")
+    if "wall_floor_s" not in b5:
+        return
+    print(f"  (c) wall floor = {b5['stiff_steps']} steps × "
+          f"{b5['integrator_overhead_us_per_step']:.1f} µs = {b5['wall_floor_s']:.2f} s; "
+          f"max real-time factor {b5['max_real_time_factor']:.2f}")
+    run = (b1 or {}).get("closed_loop", {})
+    if run.get("status") == "ok" and run["stats"]["sim_time_s"] == b5["duration"]:
+        print(f"      closed loop (B1): {run['wall_s']:.1f} s wall, RTF "
+              f"{run['real_time_factor']:.2f}, {run['stats']['steps']} steps: "
+              f"{run['wall_s'] / b5['wall_floor_s']:.1f}× the floor")
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", required=True, help="folder for benchmarks.json and PNGs")
     parser.add_argument("--quick", action="store_true", help="short horizons")
-    parser.add_argument("--only", default="B1,B2,B3,B4", help="comma-separated subset")
+    parser.add_argument("--only", default=",".join(BENCHMARKS),
+                        help="comma-separated subset of " + ", ".join(BENCHMARKS))
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                        help="scenario override for B1 and B2 (repeatable)")
+                        help="scenario override for B1, B2 and B5 (repeatable)")
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     which = {s.strip().upper() for s in args.only.split(",")}
+    if which - set(BENCHMARKS):
+        parser.error(f"--only: unknown {', '.join(sorted(which - set(BENCHMARKS)))}")
     results = {"quick": args.quick, "overrides": args.set}
     if "B3" in which:
         results["B3"] = bm.reshaping_solves(repeats=500 if args.quick else 2000)
@@ -144,6 +195,10 @@ def main(argv=None) -> int:
         results["B4"] = bm.scaling(duration=3.6 if args.quick else 5.0,
                                    timeout=120.0 if args.quick else 600.0)
         _print_b4(results["B4"])
+    if "B5" in which:
+        results["B5"] = bm.lower_bound(overrides=args.set, duration=5.0 if args.quick else None,
+                                       timeout=600.0)
+        _print_b5(results["B5"], results.get("B1"))
     fd, tmp = tempfile.mkstemp(dir=out, prefix=".benchmarks.", suffix=".json")
     with os.fdopen(fd, "w") as f:
         json.dump(results, f, indent=2, allow_nan=True, default=float)

@@ -1,4 +1,4 @@
-"""Benchmarks of the closed loop and its parts (issue 7): B1-B4.
+"""Benchmarks of the closed loop and its parts (issue 7): B1-B5.
 
 Library code for ``analysis/benchmarks.py``. Every timed run executes in a fresh child
 process (``run_isolated``), so that its peak memory is its own: ``peak_rss_mb`` is the
@@ -18,6 +18,11 @@ dropped.
 - B3 ``reshaping_solves``: one reshaping solve by the exact dense KKT solve, OSQP, Clarabel
   and the PDNN (to 2 % and to 1e-4) in µs, beside the paper's 0.018 s and 0.3 s.
 - B4 ``scaling``: wall time against the number of waypoints N and of RBF nodes.
+- B5 ``lower_bound``: a floor on the closed loop's wall time that no optimization of our
+  Python code can beat: the RK3 steps the stiff reshaper alone forces on the horizon
+  (``reshaper_run``) times the pure C++ cost of one error-controlled RK3 step over the closed
+  loop's continuous-state sizes (``integrator_overhead_run``), and the real-time factor it
+  caps.
 """
 
 from __future__ import annotations
@@ -35,6 +40,9 @@ __all__ = [
     "SETTLING",
     "closed_loop",
     "floor_run",
+    "integrator_overhead_run",
+    "lower_bound",
+    "reshaper_run",
     "reshaping_solves",
     "run_isolated",
     "scaling",
@@ -477,3 +485,213 @@ def _scaling_fields(r: dict) -> dict:
         return dict(reached_t=r.get("reached_t"), error=r.get("error"))
     return {k: r[k] for k in ("wall_s", "real_time_factor", "steps", "derivative_evaluations",
                               "peak_rss_mb")}
+
+
+# --- B5 --------------------------------------------------------------------------------------
+
+def _leaf_systems(diagram):
+    """The leaf systems of ``diagram``, nested diagrams flattened, in insertion order."""
+    from pydrake.systems.framework import Diagram
+
+    for system in diagram.GetSystems():
+        if isinstance(system, Diagram):
+            yield from _leaf_systems(system)
+        else:
+            yield system
+
+
+def _advance(simulator, end: float, progress) -> None:
+    """AdvanceTo ``end`` in 100 equal chunks, as ``simulate`` does, reporting progress."""
+    for t in np.linspace(0.0, end, 101)[1:]:
+        simulator.AdvanceTo(float(t))
+        if progress is not None:
+            progress.value = float(t)
+
+
+def reshaper_run(progress=None, scenario=None, overrides=(), duration=None) -> dict:
+    """B5 (a): the TrajectoryReshaper alone, fed the scenario's measured human force.
+
+    The human force and its sensor are built by ``AddHumanForce`` as ``diagram._build_human``
+    does, and the sensor's ``F_measured`` drives the reshaper's ``F_h``; the run uses the
+    scenario's SimulatorConfig (``simulation.simulator_config``) to ``duration`` (default:
+    the scenario's) and builds the reshaper with the scenario's duration, as ``build_diagram``
+    does. Its steps are what the stiff PDNN alone forces on any explicit integrator: a floor
+    on the closed loop's steps. Not applicable (``applicable`` False) when the force needs the
+    arm's state (the virtual human), since the reshaper's input would then depend on the arm.
+
+    The timed run has no monitor; a second, identical run with a per-step monitor counts the
+    *live* steps (a window latched and not yet settled, so v̇ ≠ 0). Returns ``steps``,
+    ``derivative_evaluations``, ``wall_s`` [s] (the timed run), ``live_steps``,
+    ``live_time_s`` [s], ``median_live_step_s`` [s], ``windows`` (t_i, t_f, settled_at [s]),
+    the closed-form RK3 stability step of the PDNN ``rk3_stable_step_s`` [s] and
+    ``live_time_s / rk3_stable_step_s`` (``stable_limit_steps``).
+    """
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+    from pydrake.systems.framework import DiagramBuilder, EventStatus
+
+    from drake_exo.desired_trajectory import DesiredTrajectory
+    from drake_exo.exoskeleton import AddExoskeletonPlant
+    from drake_exo.human_force import AddHumanForce
+    from drake_exo.kinematics import ArmKinematics
+    from drake_exo.reshaping_qp import rk3_stable_step
+    from drake_exo.simulation import simulator_config
+    from drake_exo.trajectory_reshaper import TrajectoryReshaper
+
+    sc = _load(scenario, overrides)
+    config = simulator_config(sc)
+    end = sc.duration if duration is None else duration
+    desired = DesiredTrajectory(sc.desired_trajectory)
+    # The arm's link lengths for ArmKinematics, as build_diagram takes them.
+    geometry = AddExoskeletonPlant(DiagramBuilder(), sc.subject, sc.source).geometry
+    kinematics = ArmKinematics(*geometry.lengths)
+
+    def build():
+        builder = DiagramBuilder()
+        force = AddHumanForce(builder, sc.human_force, desired, kinematics, sc.seed, sc.source)
+        reshaper = builder.AddNamedSystem(
+            "trajectory_reshaper",
+            TrajectoryReshaper(sc.reshaping, desired, sc.duration, sc.source))
+        builder.Connect(force.F_measured, reshaper.GetInputPort("F_h"))
+        return builder.Build(), reshaper, force.state_input is not None
+
+    diagram, reshaper, needs_state = build()
+    out = dict(duration=end, integrator=config.integration_scheme, accuracy=config.accuracy,
+               max_step_size=config.max_step_size, human_force=sc.human_force.kind)
+    if needs_state:
+        return dict(out, applicable=False,
+                    reason=f"human_force.kind {sc.human_force.kind!r} depends on the arm state")
+    h_stable = rk3_stable_step(reshaper.qp.H, reshaper.lam)
+
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(config, simulator)
+    start = time.perf_counter()
+    simulator.Initialize()
+    _advance(simulator, end, progress)
+    wall = time.perf_counter() - start
+    integ = simulator.get_integrator()
+    steps = integ.get_num_steps_taken()
+    evals = integ.get_num_derivative_evaluations()
+
+    # The same run again, with a monitor that classifies every accepted step.
+    diagram, reshaper, _ = build()
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(config, simulator)
+    live = dict(prev=None, steps=0, time=0.0)
+    live_steps_s: list[float] = []
+    windows: list[dict] = []
+
+    def monitor(root_context):
+        t = root_context.get_time()
+        window = reshaper.latched_window(reshaper.GetMyContextFromRoot(root_context))
+        # Events at t run at the start of the next step: this is the step's own window.
+        if window.active and (not windows or windows[-1]["t_i"] != window.t_i):
+            windows.append(dict(t_i=window.t_i, t_f=window.t_f, settled_at=None))
+        if window.active and window.settled and windows[-1]["settled_at"] is None:
+            windows[-1]["settled_at"] = float(window.settled_at)
+        if live["prev"] is not None and window.active and not window.settled:
+            live["steps"] += 1
+            live["time"] += t - live["prev"]
+            live_steps_s.append(t - live["prev"])
+        live["prev"] = t
+        return EventStatus.DidNothing()
+
+    simulator.set_monitor(monitor)
+    simulator.Initialize()
+    _advance(simulator, end, None)
+    monitored_steps = simulator.get_integrator().get_num_steps_taken()
+    return dict(
+        out, applicable=True, continuous_states=diagram.num_continuous_states(),
+        steps=steps, derivative_evaluations=evals, wall_s=wall,
+        real_time_factor=end / wall, monitored_steps=monitored_steps,
+        live_steps=live["steps"], live_time_s=live["time"],
+        live_steps_per_s=live["steps"] / live["time"] if live["time"] > 0 else None,
+        median_live_step_s=float(np.median(live_steps_s)) if live_steps_s else None,
+        windows=windows, lam=reshaper.lam, rk3_stable_step_s=float(h_stable),
+        stable_limit_steps=float(live["time"] / h_stable))
+
+
+def integrator_overhead_run(progress=None, scenario=None, overrides=(), max_step_size=2e-4,
+                            steps=5000, repeats=3) -> dict:
+    """B5 (b): µs per RK3 step of Drake's own machinery at the closed loop's state sizes.
+
+    One C++ ``Integrator`` primitive per leaf system of ``build_diagram(scenario)`` that has
+    continuous state, of that size, each driven by a ``ConstantVectorSource`` (so every
+    derivative evaluation is a cached copy and the embedded error estimate is exactly 0: the
+    integrator takes ``max_step_size`` [s] steps). Same SimulatorConfig as the scenario but
+    for ``max_step_size``. After a 100-step warm-up, ``repeats`` timed stretches of ``steps``
+    steps each; ``us_per_step`` is their median [µs] (``us_per_step_all`` each one). No
+    Python runs in a step: this is the C++ integrator and Diagram overhead alone, a floor on
+    the cost of one closed-loop step whatever its per-evaluation cost.
+    """
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource, Integrator
+
+    from drake_exo.diagram import build_diagram
+    from drake_exo.simulation import simulator_config
+
+    sc = _load(scenario, overrides)
+    sizes = [(s.get_name(), s.num_continuous_states())
+             for s in _leaf_systems(build_diagram(sc).diagram)
+             if s.num_continuous_states() > 0]
+    builder = DiagramBuilder()
+    for name, n in sizes:
+        source = builder.AddNamedSystem(f"{name}_input", ConstantVectorSource(np.ones(n)))
+        integrator = builder.AddNamedSystem(name, Integrator(n))
+        builder.Connect(source.get_output_port(), integrator.get_input_port())
+    diagram = builder.Build()
+    config = simulator_config(sc)
+    config.max_step_size = max_step_size
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(config, simulator)
+    integ = simulator.get_integrator()
+    simulator.Initialize()
+    t = 100 * max_step_size
+    simulator.AdvanceTo(t)
+    per_step, taken, evals = [], 0, 0
+    for _ in range(repeats):
+        n0, e0 = integ.get_num_steps_taken(), integ.get_num_derivative_evaluations()
+        t += steps * max_step_size
+        start = time.perf_counter()
+        simulator.AdvanceTo(t)
+        wall = time.perf_counter() - start
+        n = integ.get_num_steps_taken() - n0
+        per_step.append(1e6 * wall / n)
+        taken += n
+        evals += integ.get_num_derivative_evaluations() - e0
+        if progress is not None:
+            progress.value = t
+    us = float(np.median(per_step))
+    total = sum(n for _, n in sizes)
+    return dict(sizes=sizes, continuous_states=total, integrator=config.integration_scheme,
+                accuracy=config.accuracy, max_step_size=max_step_size, steps=taken,
+                derivative_evaluations_per_step=evals / taken, us_per_step=us,
+                us_per_step_all=per_step, us_per_state_step=us / total)
+
+
+def lower_bound(scenario=None, overrides=(), duration=None, max_step_size=2e-4,
+                overhead_steps=5000, repeats=3, timeout=None) -> dict:
+    """B5: a floor on the closed loop's wall time that no optimization of its Python beats.
+
+    ``stiff_steps`` (the reshaper-only run's RK3 steps to ``duration``, ``reshaper_run``) times
+    ``integrator_overhead_us_per_step`` (``integrator_overhead_run``) is ``wall_floor_s`` [s]:
+    the closed loop needs at least those steps (the reshaper is in it, with the same force,
+    integrator and accuracy) and each costs at least the C++ overhead of a step at its state
+    sizes. ``max_real_time_factor`` = duration / wall_floor_s is then the best real-time
+    factor any per-evaluation cost >= 0 could reach at this stiffness and state size. Each
+    part runs in its own child process (``run_isolated``).
+    """
+    stiff = run_isolated(reshaper_run, timeout, scenario=scenario, overrides=list(overrides),
+                         duration=duration)
+    overhead = run_isolated(integrator_overhead_run, timeout, scenario=scenario,
+                            overrides=list(overrides), max_step_size=max_step_size,
+                            steps=overhead_steps, repeats=repeats)
+    out = dict(reshaper=stiff, overhead=overhead, duration=stiff.get("duration", duration),
+               applicable=stiff.get("applicable"))
+    if (stiff.get("status") == "ok" and stiff.get("applicable")
+            and overhead.get("status") == "ok"):
+        floor = stiff["steps"] * overhead["us_per_step"] * 1e-6
+        out.update(stiff_steps=stiff["steps"],
+                   integrator_overhead_us_per_step=overhead["us_per_step"],
+                   wall_floor_s=floor, max_real_time_factor=stiff["duration"] / floor)
+    return out

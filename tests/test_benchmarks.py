@@ -52,3 +52,24 @@ def test_reshaping_solves_agree_with_the_exact_optimum():
     assert len(pdnn) == 2 and pdnn[1]["network_time_s"] > pdnn[0]["network_time_s"]
     assert pdnn[0]["network_time_s"] <= b3["settling_time"] + 0.01  # settles as designed
     assert b3["paper_s"] == {"pdnn": 0.018, "traditional": 0.3}
+
+
+def test_lower_bound_reshaper_alone_runs_at_its_rk3_stability_limit():
+    # A push from t = 0 so a window is live within a 0.5 s horizon (the scenario keeps its
+    # 20 s duration, so the 1 s windows fit and are latched).
+    push = "human_force.pulses=[{onset: 0.0, duration: 1.0, amplitude: [10.0, 0.0], " \
+           "rise_time: 0.1}]"
+    b5 = bm.lower_bound(overrides=[push], duration=0.5, overhead_steps=3000, repeats=1,
+                        timeout=120.0)
+    r, overhead = b5["reshaper"], b5["overhead"]
+    assert r["status"] == "ok" and overhead["status"] == "ok", b5
+    assert r["applicable"] and r["windows"] and r["windows"][0]["t_i"] < 0.1
+    assert r["live_time_s"] > 0.35 and r["monitored_steps"] == r["steps"]
+    # Stiff: the error-controlled RK3 cannot step past the PDNN's linear stability limit, so
+    # the live window costs at least ~live time / h_stable steps (~5,700 per second).
+    assert r["live_steps"] >= 0.9 * r["live_time_s"] / r["rk3_stable_step_s"]
+    assert r["live_steps"] > 20 * r["live_time_s"] / r["max_step_size"]
+    assert overhead["continuous_states"] > 1500 and overhead["steps"] >= 3000
+    assert np.isclose(b5["wall_floor_s"],
+                      r["steps"] * overhead["us_per_step"] * 1e-6)
+    assert np.isclose(b5["max_real_time_factor"], 0.5 / b5["wall_floor_s"])
