@@ -7,8 +7,8 @@ network features once per context (a cache entry shared by the ``tau`` output, t
 
 Ports (sizes for the n = 2 joints shoulder, elbow):
 
-- inputs ``state`` (2n: measured [q; q̇]), ``q_r``, ``qdot_r``, ``qddot_r`` (n each: the joint
-  reference q_r*, q̇_r*, q̈_r*), ``tau_e`` (n: measured interaction torque Jᵀ F_h), and only
+- inputs ``state`` (2n: measured [q; q̇]), ``reference`` (3n: the joint reference
+  [q_r*; q̇_r*; q̈_r*]), ``tau_e`` (n: measured interaction torque Jᵀ F_h), and only
   with ``observer_error: oracle`` an input ``f_dis`` (n: the simulated disturbance);
 - outputs ``tau`` (n: the control (43)) and ``diagnostics`` (layout ``DIAGNOSTICS``).
 
@@ -398,12 +398,11 @@ class BLFAdaptiveController(LeafSystem):
 
         state_index = self.DeclareContinuousState(BasicVector(x0))
         self._state_port = self.DeclareVectorInputPort("state", 2 * _N)
-        self._q_r = self.DeclareVectorInputPort("q_r", _N)
-        self._qdot_r = self.DeclareVectorInputPort("qdot_r", _N)
-        self._qddot_r = self.DeclareVectorInputPort("qddot_r", _N)
+        #: [q_r*; q̇_r*; q̈_r*] in one port (one crossing per evaluation, not three).
+        self._reference = self.DeclareVectorInputPort("reference", 3 * _N)
         self._tau_e = self.DeclareVectorInputPort("tau_e", _N)
         self._f_dis = self.DeclareVectorInputPort("f_dis", _N) if self.oracle else None
-        inputs = [self._state_port, self._q_r, self._qdot_r, self._qddot_r, self._tau_e]
+        inputs = [self._state_port, self._reference, self._tau_e]
         self._cache = self.DeclareCacheEntry(
             description="features and control",
             value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(_Values()),
@@ -446,8 +445,8 @@ class BLFAdaptiveController(LeafSystem):
         v.residual = x[self._sl_u] - (M_hat @ qdd_f + C_hat @ qd + G_hat)
 
     def _inputs(self, context):
-        return (self._state_port.Eval(context), self._q_r.Eval(context),
-                self._qdot_r.Eval(context), self._qddot_r.Eval(context),
+        r = self._reference.Eval(context)
+        return (self._state_port.Eval(context), r[:_N], r[_N:2 * _N], r[2 * _N:],
                 self._tau_e.Eval(context))
 
     def _calc_values(self, context, abstract_value) -> None:
@@ -518,7 +517,9 @@ class BLFAdaptiveController(LeafSystem):
 
     def barrier_status(self, context) -> EventStatus:
         """Succeeded while ‖z1‖ < k_d in this (the controller's) context, else Failed."""
-        z1 = self._state_port.Eval(context)[:_N] - self._q_r.Eval(context)
+        # z1 from the per-context cache: the next step's first derivative evaluation, at the
+        # same accepted state, reuses it, so the check costs no extra evaluation.
+        z1 = self._cache.Eval(context).z1
         ratio = blf.barrier_ratio(z1, self.k_d)
         if ratio < 1.0:
             return EventStatus.Succeeded()

@@ -100,17 +100,16 @@ def _build_outer_loop(scenario: Scenario, desired, kinematics):
         "impedance_model",
         ImpedanceModel(scenario.impedance, desired(0.0)[0], scenario.source))
     joints = builder.AddNamedSystem("joint_reference", JointReference(kinematics))
-    for name in ("x_d", "xdot_d", "xddot_d"):
-        builder.Connect(reshaper.GetOutputPort(name), impedance.GetInputPort(name))
-    for name in ("x_r", "xdot_r", "xddot_r"):
-        builder.Connect(impedance.GetOutputPort(name), joints.GetInputPort(name))
+    builder.Connect(reshaper.GetOutputPort("desired"), impedance.GetInputPort("desired"))
+    builder.Connect(impedance.GetOutputPort("reference"),
+                    joints.GetInputPort("task_reference"))
     builder.ExportInput(reshaper.GetInputPort("F_h"), "F_measured")
     builder.ConnectToSame(reshaper.GetInputPort("F_h"), impedance.GetInputPort("F_h"))
     for name in ("x_d", "xdot_d", "residual", "gap"):
         builder.ExportOutput(reshaper.GetOutputPort(name), name)
     for name in ("x_r", "xdot_r"):
         builder.ExportOutput(impedance.GetOutputPort(name), name)
-    for name in ("q_r", "qdot_r", "qddot_r"):
+    for name in ("q_r", "qdot_r", "joint_reference"):
         builder.ExportOutput(joints.GetOutputPort(name), name)
     diagram = builder.Build()
     diagram.set_name("outer_loop")
@@ -136,8 +135,7 @@ def _build_inner_loop(scenario: Scenario, exo: ExoskeletonPlant, kinematics):
     builder.Connect(controller.GetOutputPort("tau"), actuators.get_input_port())
     builder.ExportInput(controller.GetInputPort("state"), "state")
     builder.ConnectToSame(controller.GetInputPort("state"), interaction.GetInputPort("state"))
-    for name in ("q_r", "qdot_r", "qddot_r"):
-        builder.ExportInput(controller.GetInputPort(name), name)
+    builder.ExportInput(controller.GetInputPort("reference"), "joint_reference")
     builder.ExportInput(interaction.GetInputPort("F_measured"), "F_measured")
     if controller.HasInputPort("f_dis"):
         builder.ExportInput(controller.GetInputPort("f_dis"), "f_dis_oracle")
@@ -179,8 +177,8 @@ def build_diagram(scenario: Scenario) -> ExoDiagram:
     builder.Connect(human.GetOutputPort("F_measured"), outer.GetInputPort("F_measured"))
     builder.Connect(human.GetOutputPort("F_measured"), inner.GetInputPort("F_measured"))
     builder.Connect(state, inner.GetInputPort("state"))
-    for name in ("q_r", "qdot_r", "qddot_r"):
-        builder.Connect(outer.GetOutputPort(name), inner.GetInputPort(name))
+    builder.Connect(outer.GetOutputPort("joint_reference"),
+                    inner.GetInputPort("joint_reference"))
     builder.Connect(inner.GetOutputPort("tau"), exoskeleton.GetInputPort("tau"))
     builder.Connect(disturbance.get_output_port(), exoskeleton.GetInputPort("f_dis"))
     if inner.HasInputPort("f_dis_oracle"):

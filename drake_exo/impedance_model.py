@@ -35,7 +35,8 @@ class ImpedanceConfig:
 
 
 class ImpedanceModel(LeafSystem):
-    """x_d, ẋ_d, ẍ_d, F_h (2 each) → x_r, ẋ_r, ẍ_r (2 each), per (8).
+    """Inputs ``desired`` = [x_d; ẋ_d; ẍ_d] (6) and ``F_h`` (2) → outputs ``x_r``, ``xdot_r``,
+    ``xddot_r`` (2 each) and ``reference`` = [x_r; ẋ_r; ẍ_r] (6), per (8).
 
     Continuous state [x_r; ẋ_r] (4), starting at ``initial_position`` [m] and at rest.
     x_r and ẋ_r are state outputs; ẍ_r has direct feedthrough from every input. With
@@ -56,9 +57,8 @@ class ImpedanceModel(LeafSystem):
         if x0.shape != (2,):
             raise ValueError(f"initial_position must have 2 entries, got {initial_position}")
         self.DeclareContinuousState(BasicVector(np.concatenate([x0, np.zeros(2)])), 2, 2, 0)
-        self._x_d = self.DeclareVectorInputPort("x_d", 2)
-        self._xdot_d = self.DeclareVectorInputPort("xdot_d", 2)
-        self._xddot_d = self.DeclareVectorInputPort("xddot_d", 2)
+        #: [x_d; ẋ_d; ẍ_d] in one port: one crossing per evaluation instead of three.
+        self._desired = self.DeclareVectorInputPort("desired", 6)
         self._f_h = self.DeclareVectorInputPort("F_h", 2)
         if self._enabled:
             state = {self.xc_ticket()}
@@ -68,6 +68,7 @@ class ImpedanceModel(LeafSystem):
                 "xddot_r", ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(2)),
                                          calc=self._calc_acceleration),
                 {self.xc_ticket(), self.all_input_ports_ticket()})
+            acc = {self._acc.ticket()}
             self.DeclareVectorOutputPort(
                 "x_r", 2, lambda c, o: o.SetFromVector(self._state(c)[:2]),
                 prerequisites_of_calc=state)
@@ -76,13 +77,18 @@ class ImpedanceModel(LeafSystem):
                 prerequisites_of_calc=state)
             self.DeclareVectorOutputPort(
                 "xddot_r", 2, lambda c, o: o.SetFromVector(self._acc.Eval(c)),
-                prerequisites_of_calc={self._acc.ticket()})
+                prerequisites_of_calc=acc)
+            self.DeclareVectorOutputPort("reference", 6, self._calc_reference,
+                                         prerequisites_of_calc=state | acc)
         else:
-            for name, port in (("x_r", self._x_d), ("xdot_r", self._xdot_d),
-                               ("xddot_r", self._xddot_d)):
+            for k, name in enumerate(("x_r", "xdot_r", "xddot_r")):
                 self.DeclareVectorOutputPort(
-                    name, 2, lambda c, o, p=port: o.SetFromVector(p.Eval(c)),
-                    prerequisites_of_calc={port.ticket()})
+                    name, 2, lambda c, o, k=k: o.SetFromVector(
+                        self._desired.Eval(c)[2 * k:2 * k + 2]),
+                    prerequisites_of_calc={self._desired.ticket()})
+            self.DeclareVectorOutputPort(
+                "reference", 6, lambda c, o: o.SetFromVector(self._desired.Eval(c)),
+                prerequisites_of_calc={self._desired.ticket()})
 
     @staticmethod
     def _state(context) -> np.ndarray:
@@ -93,9 +99,7 @@ class ImpedanceModel(LeafSystem):
         """ẍ_r = ẍ_d + M⁻¹(F_h − D(ẋ_r − ẋ_d) − K(x_r − x_d)), from (8), per task axis
         (scalar arithmetic: numpy's per-call cost would dominate on 2-vectors)."""
         x_r0, x_r1, v_r0, v_r1 = self._state(context).tolist()
-        x_d0, x_d1 = self._x_d.Eval(context).tolist()
-        v_d0, v_d1 = self._xdot_d.Eval(context).tolist()
-        a_d0, a_d1 = self._xddot_d.Eval(context).tolist()
+        x_d0, x_d1, v_d0, v_d1, a_d0, a_d1 = self._desired.Eval(context).tolist()
         f0, f1 = self._f_h.Eval(context).tolist()
         (m0, m1), (d0, d1), (k0, k1) = self._gains
         return np.array([a_d0 + m0 * (f0 - d0 * (v_r0 - v_d0) - k0 * (x_r0 - x_d0)),
@@ -103,6 +107,11 @@ class ImpedanceModel(LeafSystem):
 
     def _calc_acceleration(self, context, value: AbstractValue) -> None:
         value.set_value(self._acceleration(context))
+
+    def _calc_reference(self, context, output: BasicVector) -> None:
+        out = output.get_mutable_value()
+        out[:4] = self._state(context)
+        out[4:] = self._acc.Eval(context)
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         if not self._enabled:

@@ -6,6 +6,7 @@ tracks ‖z1‖ at every accepted step; a progress line reports simulated time.
 """
 
 import dataclasses
+import math
 import sys
 import time
 
@@ -100,16 +101,15 @@ def simulate(scenario: Scenario, *, integrator: str | None = None,
     exo.plant.SetPositions(plant_context, exo.q0 + np.asarray(scenario.initial_joint_error))
     exo.plant.SetVelocities(plant_context, np.zeros(2))
 
-    fig2_context = fig2.GetMyContextFromRoot(context)
-    controller_context = exo.controller.GetMyContextFromRoot(context)
-    state_port, reference_port = fig2.GetOutputPort("state"), fig2.GetOutputPort("q_r")
+    controller = exo.controller
+    controller_context = controller.GetMyContextFromRoot(context)
     peak = {"z1": 0.0}
 
     def monitor(root_context) -> EventStatus:
         # Theorem 5's barrier at every accepted step; the controller words the failure.
-        z1 = state_port.Eval(fig2_context)[:2] - reference_port.Eval(fig2_context)
-        peak["z1"] = max(peak["z1"], float(np.sqrt(z1 @ z1)))
-        return exo.controller.barrier_status(controller_context)
+        z1 = controller.values(controller_context).z1
+        peak["z1"] = max(peak["z1"], math.sqrt(z1 @ z1))
+        return controller.barrier_status(controller_context)
 
     simulator.set_monitor(monitor)
     end = scenario.duration if duration is None else duration

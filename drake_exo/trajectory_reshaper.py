@@ -209,6 +209,11 @@ class TrajectoryReshaper(LeafSystem):
                 name, 2, lambda context, out, k=k: out.SetFromVector(
                     self._reference.Eval(context)[k]),
                 prerequisites_of_calc=ref)
+        #: [x_d; ẋ_d; ẍ_d] in one port, for the impedance model (one crossing, not three).
+        self.DeclareVectorOutputPort(
+            "desired", 6, lambda context, out: out.SetFromVector(
+                self._reference.Eval(context).ravel()),
+            prerequisites_of_calc=ref)
         self.DeclareVectorOutputPort("residual", 1, self._calc_residual,
                                      prerequisites_of_calc=depends)
         self.DeclareVectorOutputPort("gap", 1, self._calc_gap,

@@ -40,10 +40,9 @@ class JointReference(LeafSystem):
     def __init__(self, kinematics: ArmKinematics, trajectory: DesiredTrajectory):
         super().__init__()
         self._kin, self._traj, self._t, self._ref = kinematics, trajectory, None, None
-        for i, name in enumerate(("q_r", "qdot_r", "qddot_r")):
-            self.DeclareVectorOutputPort(
-                name, 2, lambda c, o, i=i: o.SetFromVector(self.at(c.get_time())[i]),
-                prerequisites_of_calc={self.time_ticket()})
+        self.DeclareVectorOutputPort(
+            "reference", 6, lambda c, o: o.SetFromVector(np.concatenate(self.at(c.get_time()))),
+            prerequisites_of_calc={self.time_ticket()})
 
     def at(self, t: float):
         if t != self._t:
@@ -78,8 +77,7 @@ def simulate(nominal, duration, config=None, mass_scale=1.0, disturbance=(0.0, 0
     sat = builder.AddNamedSystem("saturation", Saturation(-limits, limits))
     tau_e = builder.AddNamedSystem("tau_e", ConstantVectorSource(np.zeros(2)))
     builder.Connect(plant.get_state_output_port(), controller.GetInputPort("state"))
-    for name in ("q_r", "qdot_r", "qddot_r"):
-        builder.Connect(ref.GetOutputPort(name), controller.GetInputPort(name))
+    builder.Connect(ref.GetOutputPort("reference"), controller.GetInputPort("reference"))
     builder.Connect(tau_e.get_output_port(), controller.GetInputPort("tau_e"))
     if config.observer_error == "oracle":
         builder.Connect(dist.GetOutputPort("f_dis"), controller.GetInputPort("f_dis"))
@@ -143,7 +141,7 @@ def test_ports_sizes_and_feedthrough(nominal):
     controller = BLFAdaptiveController(ControllerConfig(observer_error="oracle"), nominal)
     sizes = {controller.get_input_port(i).get_name(): controller.get_input_port(i).size()
              for i in range(controller.num_input_ports())}
-    assert sizes == {"state": 4, "q_r": 2, "qdot_r": 2, "qddot_r": 2, "tau_e": 2, "f_dis": 2}
+    assert sizes == {"state": 4, "reference": 6, "tau_e": 2, "f_dis": 2}
     assert controller.GetOutputPort("tau").size() == 2
     assert controller.GetOutputPort("diagnostics").size() == len(DIAGNOSTICS)
     f_dis = controller.GetInputPort("f_dis").get_index()
@@ -161,9 +159,9 @@ def test_callbacks_finite_beyond_the_barrier(nominal):
     controller = BLFAdaptiveController(ControllerConfig(), nominal)
     context = controller.CreateDefaultContext()
     controller.GetInputPort("state").FixValue(context, [0.5, 1.9, 1.0, -1.0])
-    controller.GetInputPort("q_r").FixValue(context, [0.1, 1.5])  # ‖z1‖ ≈ 0.57 > k_d
-    for name in ("qdot_r", "qddot_r", "tau_e"):
-        controller.GetInputPort(name).FixValue(context, [0.0, 0.0])
+    # q_r* = [0.1, 1.5]: ‖z1‖ ≈ 0.57 > k_d.
+    controller.GetInputPort("reference").FixValue(context, [0.1, 1.5, 0.0, 0.0, 0.0, 0.0])
+    controller.GetInputPort("tau_e").FixValue(context, [0.0, 0.0])
     derivatives = controller.AllocateTimeDerivatives()
     controller.CalcTimeDerivatives(context, derivatives)
     assert np.all(np.isfinite(derivatives.get_vector().CopyToVector()))

@@ -29,8 +29,7 @@ def _closed_form(m, d, k, e0, f, t):
 def _simulate(config, times):
     builder = DiagramBuilder()
     model = builder.AddNamedSystem("impedance", ImpedanceModel(config, X0))
-    for name, value in (("x_d", X_D), ("xdot_d", np.zeros(2)), ("xddot_d", np.zeros(2)),
-                        ("F_h", F_H)):
+    for name, value in (("desired", np.r_[X_D, np.zeros(4)]), ("F_h", F_H)):
         source = builder.AddSystem(ConstantVectorSource(value))
         builder.Connect(source.get_output_port(), model.GetInputPort(name))
     simulator = Simulator(builder.Build())
@@ -42,6 +41,9 @@ def _simulate(config, times):
         simulator.AdvanceTo(t)
         positions.append(model.GetOutputPort("x_r").Eval(ctx).copy())
         accelerations.append(model.GetOutputPort("xddot_r").Eval(ctx).copy())
+        parts = [model.GetOutputPort(name).Eval(ctx) for name in ("x_r", "xdot_r", "xddot_r")]
+        np.testing.assert_array_equal(model.GetOutputPort("reference").Eval(ctx),
+                                      np.concatenate(parts))
     return np.array(positions), np.array(accelerations)
 
 
@@ -64,21 +66,23 @@ def test_constant_push_follows_the_closed_form_and_settles_at_k_inverse_f(dampin
 
 def test_feedthrough_only_into_the_acceleration():
     model = ImpedanceModel(ImpedanceConfig(), X0)
-    names = [model.get_output_port(i).get_name() for i in range(3)]
-    assert names == ["x_r", "xdot_r", "xddot_r"]
+    names = [model.get_output_port(i).get_name() for i in range(4)]
+    assert names == ["x_r", "xdot_r", "xddot_r", "reference"]
     for j in range(2):
-        assert not any(model.HasDirectFeedthrough(i, j) for i in range(4))
-    assert all(model.HasDirectFeedthrough(i, 2) for i in range(4))
+        assert not any(model.HasDirectFeedthrough(i, j) for i in range(2))
+    assert all(model.HasDirectFeedthrough(i, j) for i in range(2) for j in (2, 3))
 
 
 def test_disabled_model_passes_the_desired_trajectory():
     model = ImpedanceModel(ImpedanceConfig(enabled=False), X0)
     ctx = model.CreateDefaultContext()
-    values = {"x_d": X_D, "xdot_d": [0.1, 0.2], "xddot_d": [-1.0, 2.0], "F_h": F_H}
-    for name, value in values.items():
-        model.GetInputPort(name).FixValue(ctx, value)
-    for out, name in (("x_r", "x_d"), ("xdot_r", "xdot_d"), ("xddot_r", "xddot_d")):
-        np.testing.assert_array_equal(model.GetOutputPort(out).Eval(ctx), values[name])
+    desired = np.r_[X_D, 0.1, 0.2, -1.0, 2.0]
+    model.GetInputPort("desired").FixValue(ctx, desired)
+    model.GetInputPort("F_h").FixValue(ctx, F_H)
+    for k, out in enumerate(("x_r", "xdot_r", "xddot_r")):
+        np.testing.assert_array_equal(model.GetOutputPort(out).Eval(ctx),
+                                      desired[2 * k:2 * k + 2])
+    np.testing.assert_array_equal(model.GetOutputPort("reference").Eval(ctx), desired)
 
 
 @pytest.mark.parametrize("field", ["inertia", "damping", "stiffness"])

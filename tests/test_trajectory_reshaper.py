@@ -33,8 +33,11 @@ def _build(config, force_times, force_values, duration=20.0, accuracy=1e-6):
 
 def _outputs(simulator, reshaper):
     ctx = reshaper.GetMyContextFromRoot(simulator.get_context())
-    return {name: reshaper.GetOutputPort(name).Eval(ctx).copy()
-            for name in ("x_d", "xdot_d", "xddot_d", "residual", "gap")}
+    out = {name: reshaper.GetOutputPort(name).Eval(ctx).copy()
+           for name in ("x_d", "xdot_d", "xddot_d", "residual", "gap")}
+    np.testing.assert_array_equal(reshaper.GetOutputPort("desired").Eval(ctx),
+                                  np.concatenate([out["x_d"], out["xdot_d"], out["xddot_d"]]))
+    return out
 
 
 def test_ports_and_no_direct_feedthrough():
@@ -42,7 +45,8 @@ def test_ports_and_no_direct_feedthrough():
     assert reshaper.get_input_port(0).get_name() == "F_h"
     sizes = {reshaper.get_output_port(i).get_name(): reshaper.get_output_port(i).size()
              for i in range(reshaper.num_output_ports())}
-    assert sizes == {"x_d": 2, "xdot_d": 2, "xddot_d": 2, "residual": 1, "gap": 1}
+    assert sizes == {"x_d": 2, "xdot_d": 2, "xddot_d": 2, "desired": 6, "residual": 1,
+                     "gap": 1}
     assert not reshaper.HasAnyDirectFeedthrough()
     assert reshaper.num_continuous_states() == 2 * (11 + 4)
 
