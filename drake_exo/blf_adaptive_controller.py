@@ -517,16 +517,18 @@ class BLFAdaptiveController(LeafSystem):
 
     def barrier_status(self, context) -> EventStatus:
         """Succeeded while ‖z1‖ < k_d in this (the controller's) context, else Failed."""
-        # z1 from the per-context cache: the next step's first derivative evaluation, at the
-        # same accepted state, reuses it, so the check costs no extra evaluation.
-        z1 = self._cache.Eval(context).z1
+        z1 = self._state_port.Eval(context)[:_N] - self._reference.Eval(context)[:_N]
+        return self.barrier_check(context.get_time(), z1)
+
+    def barrier_check(self, t: float, z1: np.ndarray) -> EventStatus:
+        """Succeeded while ‖z1‖ < k_d, else Failed naming t [s], z1 [rad] and ‖z1‖/k_d."""
         ratio = blf.barrier_ratio(z1, self.k_d)
         if ratio < 1.0:
             return EventStatus.Succeeded()
         # EventStatus.Failed(self, ...) with a Python LeafSystem segfaults in pydrake 1.51.1
         # when the Simulator formats the message; pass no system and name it in the text.
         return EventStatus.Failed(None, (
-            f"{self.get_name()}: barrier violated at t = {context.get_time():.6f} s: z1 = "
+            f"{self.get_name()}: barrier violated at t = {t:.6f} s: z1 = "
             f"{np.array2string(z1, precision=5)} rad, ‖z1‖/k_d = {ratio:.5f} >= 1 "
             f"(k_d = {self.k_d} rad)"))
 

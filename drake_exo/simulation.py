@@ -101,15 +101,19 @@ def simulate(scenario: Scenario, *, integrator: str | None = None,
     exo.plant.SetPositions(plant_context, exo.q0 + np.asarray(scenario.initial_joint_error))
     exo.plant.SetVelocities(plant_context, np.zeros(2))
 
-    controller = exo.controller
-    controller_context = controller.GetMyContextFromRoot(context)
+    controller, plant, inverse = exo.controller, exo.plant, exo.kinematics.inverse
+    x_r_port = exo.impedance.GetOutputPort("x_r")
+    impedance_context = exo.impedance.GetMyContextFromRoot(context)
     peak = {"z1": 0.0}
 
     def monitor(root_context) -> EventStatus:
         # Theorem 5's barrier at every accepted step; the controller words the failure.
-        z1 = controller.values(controller_context).z1
+        # z1 = q − q_r* with q_r* = Ω⁻¹(x_r), as JointReference computes it, but from the
+        # impedance model's state: the controller's own z1 would cost a full evaluation of
+        # the outer loop, since the integrator invalidates every cache at the next step.
+        z1 = plant.GetPositions(plant_context) - inverse(x_r_port.Eval(impedance_context))
         peak["z1"] = max(peak["z1"], math.sqrt(z1 @ z1))
-        return controller.barrier_status(controller_context)
+        return controller.barrier_check(root_context.get_time(), z1)
 
     simulator.set_monitor(monitor)
     end = scenario.duration if duration is None else duration
