@@ -395,6 +395,7 @@ class BLFAdaptiveController(LeafSystem):
         self._blocks = tuple((self.state_slices[k], shapes[k]) for k in weights)
         self._sl_z, self._sl_v, self._sl_u = (self.state_slices[k]
                                               for k in ("z_hat", "v_f", "u_f"))
+        self._gain_list = tuple(self._gains[k] for k in "DCGd")
 
         state_index = self.DeclareContinuousState(BasicVector(x0))
         self._state_port = self.DeclareVectorInputPort("state", 2 * _N)
@@ -470,29 +471,27 @@ class BLFAdaptiveController(LeafSystem):
 
     def DoCalcTimeDerivatives(self, context, derivatives) -> None:
         v = self._cache.Eval(context)
-        sl, sh, x = self.state_slices, self.state_shapes, v.x
-        (g_D, _), (g_C, _), (g_G, _), (g_d, _) = (self._gains[k] for k in "DCGd")
+        sl, x, z2 = self.state_slices, v.x, v.z2
+        (g_D, _), (g_C, _), (g_G, _), (g_d, _) = self._gain_list
+        (sl_D, sh_D), (sl_C, sh_C), (sl_G, sh_G), (sl_d, sh_d) = self._blocks
         out = derivatives.get_mutable_vector().get_mutable_value()
         nw = self._n_weights
-        z2 = v.z2
-        z2c = z2[:, None]
         blocks = [
-            (sl["W_D"].start, sh["W_D"], v.S_DG, g_D * (z2c * v.alpha1dot).ravel()),
-            (sl["W_C"].start, sh["W_C"], v.S_C, g_C * (z2c * v.alpha1).ravel()),
-            (sl["W_G"].start, sh["W_G"], v.S_DG, g_G * z2)]
+            (sl_D.start, sh_D, v.S_DG, g_D * np.multiply.outer(z2, v.alpha1dot).ravel()),
+            (sl_C.start, sh_C, v.S_C, g_C * np.multiply.outer(z2, v.alpha1).ravel()),
+            (sl_G.start, sh_G, v.S_DG, g_G * z2)]
         if self._use_observer:
             f_dis = self._f_dis.Eval(context) if self.oracle else v.residual
-            blocks.append((sl["W_d"].start, sh["W_d"], v.S_d,
-                           g_d * (self.K_d * (v.f_hat - f_dis))))
+            blocks.append((sl_d.start, sh_d, v.S_d, g_d * (self.K_d * (v.f_hat - f_dis))))
         blf.adapt_all(out[:nw], x[:nw], self._W_ref_flat, self._leak, blocks)  # (45)-(48)
         if self._use_observer:
-            out[sl["z_hat"]] = blf.observer_derivative(x[sl["z_hat"]], v.qdot, v.Wd_S,
-                                                       self.K_d)  # (44)
+            out[self._sl_z] = blf.observer_derivative(x[self._sl_z], v.qdot, v.Wd_S,
+                                                      self.K_d)  # (44)
         else:
             out[sl["W_d"]] = 0.0
-            out[sl["z_hat"]] = 0.0
-        out[sl["v_f"]] = v.qdd_f
-        out[sl["u_f"]] = (v.tau_applied + v.tau_e - x[sl["u_f"]]) / self.T_f
+            out[self._sl_z] = 0.0
+        out[self._sl_v] = v.qdd_f
+        out[self._sl_u] = (v.tau_applied + v.tau_e - x[self._sl_u]) * (1.0 / self.T_f)
 
     def _initialize(self, context, state) -> EventStatus:
         sl = self.state_slices

@@ -233,13 +233,13 @@ def adapt_all(out: np.ndarray, W: np.ndarray, W_ref: np.ndarray | None, leak: np
     z2 ⊗ α̇1 (45), z2 ⊗ α1 (46), z2 (47) or K_d f̃ (48). Equals the adapt_* functions on
     each block (tests compare them).
     """
-    if W_ref is None:
-        np.multiply(W, leak, out=out)
-    else:
-        np.multiply(W - W_ref, leak, out=out)
+    # The products S gᵀ go into one buffer first: one subtraction over all weights instead of
+    # a temporary and an in-place update per block (entries of no block get the leak only).
+    products = np.zeros_like(out)
     for start, shape, S, g in blocks:
-        block = out[start:start + shape[0] * shape[1]].reshape(shape)
-        block -= S[:, None] * g[None, :]
+        np.multiply.outer(S, g, out=products[start:start + shape[0] * shape[1]].reshape(shape))
+    np.multiply(W if W_ref is None else W - W_ref, leak, out=out)
+    np.subtract(out, products, out=out)
     return out
 
 
