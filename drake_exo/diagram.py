@@ -18,10 +18,11 @@ The top level mirrors the paper's block diagram:
 """
 
 import dataclasses
+from collections.abc import Mapping
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
-from pydrake.systems.primitives import Gain, Saturation
+from pydrake.systems.primitives import Gain, LogVectorOutput, Saturation, VectorLogSink
 
 from drake_exo.blf_adaptive_controller import BLFAdaptiveController
 from drake_exo.desired_trajectory import DesiredTrajectory
@@ -53,6 +54,8 @@ class ExoDiagram:
     impedance: ImpedanceModel
     controller: BLFAdaptiveController
     q0: np.ndarray
+    #: VectorLogSink per logged exported output (``build_diagram``'s ``log_periods``).
+    loggers: dict[str, VectorLogSink] = dataclasses.field(default_factory=dict)
 
     @property
     def plant(self):
@@ -149,13 +152,19 @@ def _build_inner_loop(scenario: Scenario, exo: ExoskeletonPlant, kinematics):
     return diagram, controller
 
 
-def build_diagram(scenario: Scenario) -> ExoDiagram:
+def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = None
+                  ) -> ExoDiagram:
     """Fig. 2 for ``scenario``: every system named, the useful ports exported by name.
 
     Exported outputs: ``state`` ([q; q̇]), ``F_h`` (true force), ``F_measured``, ``x_d``,
     ``xdot_d`` (reshaped), ``x_r`` (compliant), ``q_r``, ``qdot_r``, ``tau``, ``tau_command``,
     ``tau_e``, ``f_dis``, ``diagnostics``, ``adaptive_state`` (the controller's weights and
     observer, layout ``controller.state_slices``), ``residual`` and ``gap`` (PDNN).
+
+    ``log_periods`` (exported output name → period [s]) adds a VectorLogSink for each of those
+    outputs inside the diagram itself (``ExoDiagram.loggers``): simulating the diagram
+    directly, rather than nested in another one with its loggers, saves the integrator one
+    level of nested state vectors at every step.
     """
     desired = DesiredTrajectory(scenario.desired_trajectory)
     builder = DiagramBuilder()
@@ -196,7 +205,10 @@ def build_diagram(scenario: Scenario) -> ExoDiagram:
         exports[name] = inner.GetOutputPort(name)
     for name, port in exports.items():
         builder.ExportOutput(port, name)
+    loggers = {name: LogVectorOutput(exports[name], builder, period)
+               for name, period in (log_periods or {}).items()}
     diagram = builder.Build()
     diagram.set_name("drake_exo")
     return ExoDiagram(diagram=diagram, exo=exo, kinematics=kinematics, desired=desired,
-                      reshaper=reshaper, impedance=impedance, controller=controller, q0=q0)
+                      reshaper=reshaper, impedance=impedance, controller=controller, q0=q0,
+                      loggers=loggers)

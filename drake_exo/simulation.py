@@ -12,8 +12,7 @@ import time
 
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
-from pydrake.systems.framework import DiagramBuilder, EventStatus
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.framework import EventStatus
 
 from drake_exo.diagram import ExoDiagram, build_diagram
 from drake_exo.scenario import Scenario
@@ -85,15 +84,10 @@ def simulate(scenario: Scenario, *, integrator: str | None = None,
     scenario's). Signals are logged every ``log_period``; the controller's 1542 adaptive
     states every ``weights_log_period`` (as ``adaptive_state`` with times ``t_adaptive``).
     Raises RuntimeError naming time and z1 if the barrier breaks."""
-    exo = build_diagram(scenario)
-    builder = DiagramBuilder()
-    fig2 = builder.AddNamedSystem("drake_exo", exo.diagram)
-    loggers = {name: LogVectorOutput(fig2.GetOutputPort(name), builder, log_period)
-               for name in LOGGED_PORTS}
-    weights_logger = LogVectorOutput(fig2.GetOutputPort("adaptive_state"), builder,
-                                     weights_log_period)
-    root = builder.Build()
-    simulator = Simulator(root)
+    periods = dict.fromkeys(LOGGED_PORTS, log_period)
+    periods["adaptive_state"] = weights_log_period
+    exo = build_diagram(scenario, periods)
+    simulator = Simulator(exo.diagram)
     config = simulator_config(scenario, integrator, accuracy)
     ApplySimulatorConfig(config, simulator)
     context = simulator.get_mutable_context()
@@ -138,12 +132,12 @@ def simulate(scenario: Scenario, *, integrator: str | None = None,
             integrator_.get_num_step_shrinkages_from_error_control()),
         sim_time_s=end, wall_time_s=wall)
     signals = {}
-    for name, logger in loggers.items():
+    for name, logger in exo.loggers.items():
         log = logger.FindLog(context)
-        signals.setdefault("t", log.sample_times().copy())
+        if name == "adaptive_state":
+            signals["t_adaptive"] = log.sample_times().copy()
+        else:
+            signals.setdefault("t", log.sample_times().copy())
         signals[name] = log.data().T.copy()
-    log = weights_logger.FindLog(context)
-    signals["t_adaptive"] = log.sample_times().copy()
-    signals["adaptive_state"] = log.data().T.copy()
     return RunResult(scenario=scenario, signals=signals, config=config, stats=stats,
                      max_z1_norm=peak["z1"], exo=exo)
