@@ -8,8 +8,7 @@ At rest under a constant push it sits at x_d + K⁻¹F_h.
 import dataclasses
 
 import numpy as np
-from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.framework import BasicVector, LeafSystem
 
 from drake_exo.config_io import ConfigError, check_positive
 
@@ -35,8 +34,8 @@ class ImpedanceConfig:
 
 
 class ImpedanceModel(LeafSystem):
-    """Inputs ``desired`` = [x_d; ẋ_d; ẍ_d] (6) and ``F_h`` (2) → outputs ``x_r``, ``xdot_r``,
-    ``xddot_r`` (2 each) and ``reference`` = [x_r; ẋ_r; ẍ_r] (6), per (8).
+    """Inputs ``desired`` = [x_d; ẋ_d; ẍ_d] (6) and ``F_h`` (2) → outputs ``reference`` =
+    [x_r; ẋ_r; ẍ_r] (6) and each part alone, ``x_r``, ``xdot_r``, ``xddot_r`` (2 each), per (8).
 
     Continuous state [x_r; ẋ_r] (4), starting at ``initial_position`` [m] and at rest.
     x_r and ẋ_r are state outputs; ẍ_r has direct feedthrough from every input. With
@@ -62,13 +61,11 @@ class ImpedanceModel(LeafSystem):
         self._f_h = self.DeclareVectorInputPort("F_h", 2)
         if self._enabled:
             state = {self.xc_ticket()}
-            # ẍ_r of (8), computed once per context: the xddot_r output and the time
-            # derivatives share it.
-            self._acc = self.DeclareCacheEntry(
-                "xddot_r", ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(2)),
-                                         calc=self._calc_acceleration),
-                {self.xc_ticket(), self.all_input_ports_ticket()})
-            acc = {self._acc.ticket()}
+            inputs = {self.xc_ticket(), self.all_input_ports_ticket()}
+            # [x_r; ẋ_r; ẍ_r] with ẍ_r of (8): computed once per context in this port's
+            # cache; the xddot_r output and the time derivatives read it.
+            self._reference = self.DeclareVectorOutputPort(
+                "reference", 6, self._calc_reference, prerequisites_of_calc=inputs)
             self.DeclareVectorOutputPort(
                 "x_r", 2, lambda c, o: o.SetFromVector(self._state(c)[:2]),
                 prerequisites_of_calc=state)
@@ -76,19 +73,17 @@ class ImpedanceModel(LeafSystem):
                 "xdot_r", 2, lambda c, o: o.SetFromVector(self._state(c)[2:]),
                 prerequisites_of_calc=state)
             self.DeclareVectorOutputPort(
-                "xddot_r", 2, lambda c, o: o.SetFromVector(self._acc.Eval(c)),
-                prerequisites_of_calc=acc)
-            self.DeclareVectorOutputPort("reference", 6, self._calc_reference,
-                                         prerequisites_of_calc=state | acc)
+                "xddot_r", 2, lambda c, o: o.SetFromVector(self._reference.Eval(c)[4:]),
+                prerequisites_of_calc=inputs)
         else:
+            self.DeclareVectorOutputPort(
+                "reference", 6, lambda c, o: o.SetFromVector(self._desired.Eval(c)),
+                prerequisites_of_calc={self._desired.ticket()})
             for k, name in enumerate(("x_r", "xdot_r", "xddot_r")):
                 self.DeclareVectorOutputPort(
                     name, 2, lambda c, o, k=k: o.SetFromVector(
                         self._desired.Eval(c)[2 * k:2 * k + 2]),
                     prerequisites_of_calc={self._desired.ticket()})
-            self.DeclareVectorOutputPort(
-                "reference", 6, lambda c, o: o.SetFromVector(self._desired.Eval(c)),
-                prerequisites_of_calc={self._desired.ticket()})
 
     @staticmethod
     def _state(context) -> np.ndarray:
@@ -105,13 +100,10 @@ class ImpedanceModel(LeafSystem):
         return np.array([a_d0 + m0 * (f0 - d0 * (v_r0 - v_d0) - k0 * (x_r0 - x_d0)),
                          a_d1 + m1 * (f1 - d1 * (v_r1 - v_d1) - k1 * (x_r1 - x_d1))])
 
-    def _calc_acceleration(self, context, value: AbstractValue) -> None:
-        value.set_value(self._acceleration(context))
-
     def _calc_reference(self, context, output: BasicVector) -> None:
         out = output.get_mutable_value()
         out[:4] = self._state(context)
-        out[4:] = self._acc.Eval(context)
+        out[4:] = self._acceleration(context)
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         if not self._enabled:
@@ -119,4 +111,4 @@ class ImpedanceModel(LeafSystem):
             return
         out = derivatives.get_mutable_vector().get_mutable_value()
         out[:2] = self._state(context)[2:]
-        out[2:] = self._acc.Eval(context)
+        out[2:] = self._reference.Eval(context)[4:]

@@ -5,8 +5,7 @@ from the built plant). A reference outside the workspace stops the run with a cl
 """
 
 import numpy as np
-from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import LeafSystem
 
 from drake_exo.kinematics import ArmKinematics
 
@@ -16,30 +15,24 @@ __all__ = ["JointReference"]
 class JointReference(LeafSystem):
     """Input ``task_reference`` = [x_r; ẋ_r; ẍ_r] (task: [m], [m/s], [m/s²]); outputs
     ``joint_reference`` = [q_r*; q̇_r*; q̈_r*] (joint: [rad], [rad/s], [rad/s²]) and each part
-    alone as ``q_r``, ``qdot_r``, ``qddot_r``. Stateless; one IK solve per context is cached
-    and shared by the outputs."""
+    alone as ``q_r``, ``qdot_r``, ``qddot_r``. Stateless; one IK solve per context, cached as
+    the ``joint_reference`` output's value, which the other outputs read."""
 
     def __init__(self, kinematics: ArmKinematics):
         super().__init__()
         self._kinematics = kinematics
         self._input = self.DeclareVectorInputPort("task_reference", 6)
-        self._solution = self.DeclareCacheEntry(
-            "joint_reference",
-            ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(6)),
-                          calc=self._calc_solution),
+        self._solution = self.DeclareVectorOutputPort(
+            "joint_reference", 6, self._calc_solution,
             prerequisites_of_calc={self._input.ticket()})
-        solution = {self._solution.ticket()}
-        self.DeclareVectorOutputPort(
-            "joint_reference", 6,
-            lambda context, out: out.SetFromVector(self._solution.Eval(context)),
-            prerequisites_of_calc=solution)
         for i, name in enumerate(("q_r", "qdot_r", "qddot_r")):
             self.DeclareVectorOutputPort(
                 name, 2,
                 lambda context, out, i=i: out.SetFromVector(
                     self._solution.Eval(context)[2 * i: 2 * i + 2]),
-                prerequisites_of_calc=solution)
+                prerequisites_of_calc={self._input.ticket()})
 
-    def _calc_solution(self, context, value: AbstractValue) -> None:
+    def _calc_solution(self, context, output) -> None:
         r = self._input.Eval(context)
-        value.set_value(np.concatenate(self._kinematics.joint_reference(r[:2], r[2:4], r[4:])))
+        output.SetFromVector(
+            np.concatenate(self._kinematics.joint_reference(r[:2], r[2:4], r[4:])))

@@ -39,7 +39,7 @@ import dataclasses
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from drake_exo.config_io import ConfigError, check_nonnegative, check_positive
 from drake_exo.desired_trajectory import DesiredTrajectory
@@ -198,22 +198,15 @@ class TrajectoryReshaper(LeafSystem):
             self.DeclarePeriodicUnrestrictedUpdateEvent(config.check_period, 0.0, self._latch)
         depends = {self.time_ticket(), self.xc_ticket(),
                    self.abstract_state_ticket(self._window_index)}
-        self._reference = self.DeclareCacheEntry(
-            "reference (x_d, ẋ_d, ẍ_d)",
-            ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros((3, 2))),
-                          calc=self._calc_reference),
-            depends)
-        ref = {self._reference.ticket()}
+        #: [x_d; ẋ_d; ẍ_d] in one port, for the impedance model (one crossing, not three);
+        #: the x_d, xdot_d, xddot_d outputs read its (cached) value.
+        self._desired_port = self.DeclareVectorOutputPort(
+            "desired", 6, self._calc_desired, prerequisites_of_calc=depends)
         for k, name in enumerate(("x_d", "xdot_d", "xddot_d")):
             self.DeclareVectorOutputPort(
                 name, 2, lambda context, out, k=k: out.SetFromVector(
-                    self._reference.Eval(context)[k]),
-                prerequisites_of_calc=ref)
-        #: [x_d; ẋ_d; ẍ_d] in one port, for the impedance model (one crossing, not three).
-        self.DeclareVectorOutputPort(
-            "desired", 6, lambda context, out: out.SetFromVector(
-                self._reference.Eval(context).ravel()),
-            prerequisites_of_calc=ref)
+                    self._desired_port.Eval(context)[2 * k:2 * k + 2]),
+                prerequisites_of_calc=depends)
         self.DeclareVectorOutputPort("residual", 1, self._calc_residual,
                                      prerequisites_of_calc=depends)
         self.DeclareVectorOutputPort("gap", 1, self._calc_gap,
@@ -361,7 +354,7 @@ class TrajectoryReshaper(LeafSystem):
 
     # --- Outputs ----------------------------------------------------------------------------
 
-    def _calc_reference(self, context, value):
+    def _calc_desired(self, context, output: BasicVector):
         t = context.get_time()
         window = context.get_abstract_state(self._window_index).get_value()
         out = self._base(t, window.frozen)
@@ -369,7 +362,7 @@ class TrajectoryReshaper(LeafSystem):
             v = self._v(context)
             out += self._bezier.evaluate(self._deformation_points(v, window), window.t_i,
                                          window.t_f - window.t_i, t)
-        value.set_value(out)
+        output.SetFromVector(out.ravel())
 
     def _calc_residual(self, context, output: BasicVector):
         window = context.get_abstract_state(self._window_index).get_value()

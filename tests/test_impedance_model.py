@@ -67,10 +67,10 @@ def test_constant_push_follows_the_closed_form_and_settles_at_k_inverse_f(dampin
 def test_feedthrough_only_into_the_acceleration():
     model = ImpedanceModel(ImpedanceConfig(), X0)
     names = [model.get_output_port(i).get_name() for i in range(4)]
-    assert names == ["x_r", "xdot_r", "xddot_r", "reference"]
-    for j in range(2):
+    assert names == ["reference", "x_r", "xdot_r", "xddot_r"]
+    for j in (1, 2):
         assert not any(model.HasDirectFeedthrough(i, j) for i in range(2))
-    assert all(model.HasDirectFeedthrough(i, j) for i in range(2) for j in (2, 3))
+    assert all(model.HasDirectFeedthrough(i, j) for i in range(2) for j in (0, 3))
 
 
 def test_disabled_model_passes_the_desired_trajectory():
