@@ -144,3 +144,33 @@ def test_failed_run_leaves_no_results(tmp_path, capsys):
     assert "barrier violated" in capsys.readouterr().err
     assert not out.exists()
     assert not list(tmp_path.rglob("summary.json"))
+
+
+def test_barrier_monitor_sees_the_controllers_z1():
+    """simulate's monitor computes z1 = q − Ω⁻¹(x_r) from the plant and impedance states; it
+    must equal the controller's own z1 = q − q_r* (30) at every state."""
+    from pydrake.systems.analysis import Simulator
+
+    from drake_exo.diagram import build_diagram
+
+    scenario = load_scenario("subject1", ["initial_joint_error=[0.04, -0.03]",
+                                          "controller.fit_samples=200"])
+    exo = build_diagram(scenario)
+    simulator = Simulator(exo.diagram)
+    context = simulator.get_mutable_context()
+    plant_context = exo.plant.GetMyMutableContextFromRoot(context)
+    exo.plant.SetPositions(plant_context, exo.q0 + np.array([0.04, -0.03]))
+    impedance_context = exo.impedance.GetMyContextFromRoot(context)
+    controller_context = exo.controller.GetMyContextFromRoot(context)
+    simulator.Initialize()
+    for t in (0.0, 0.05, 0.2, 0.2):
+        simulator.AdvanceTo(t)
+        if t == 0.2:  # pull x_r off x_d, as a push would: z1 must follow x_r, not x_d
+            state = exo.impedance.GetMyMutableContextFromRoot(context)
+            state.SetContinuousState(state.get_continuous_state_vector().CopyToVector()
+                                     + np.array([0.01, -0.01, 0.0, 0.0]))
+        x_r = exo.impedance.GetOutputPort("x_r").Eval(impedance_context)
+        z1_monitor = exo.plant.GetPositions(plant_context) - exo.kinematics.inverse(x_r)
+        z1 = exo.controller.values(controller_context).z1
+        assert np.linalg.norm(z1) > 1e-3
+        np.testing.assert_allclose(z1_monitor, z1, rtol=0, atol=1e-12)
