@@ -21,7 +21,6 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-import scipy.linalg
 
 from drake_exo import reshaping_qp as rq
 from drake_exo.desired_trajectory import DesiredTrajectory, DesiredTrajectoryConfig
@@ -39,13 +38,6 @@ def _median_us(fn, repeats):
     return 1e6 * float(np.median(samples))
 
 
-def _null_space_optimum(x_d, f_h, alpha):
-    R = rq.energy_matrix(len(x_d))
-    free = np.arange(2, len(x_d) - 2)
-    phi = np.zeros(len(x_d))
-    phi[free] = scipy.linalg.solve(R[np.ix_(free, free)], alpha * f_h * np.ones(len(free)))
-    return x_d + phi
-
 
 def study(settling_times=(0.1, 0.2, 0.4, 0.8), f_h=10.0) -> dict:
     cfg = ReshapingConfig()
@@ -53,7 +45,7 @@ def study(settling_times=(0.1, 0.2, 0.4, 0.8), f_h=10.0) -> dict:
     desired = DesiredTrajectory(DesiredTrajectoryConfig())
     x_d = desired.sample(3.0 + cfg.delta * np.arange(n))[:, 0]  # x axis of a window at 3 s
     qp = rq.ScaledReshapingQp(n, cfg.alpha)
-    x_ref = _null_space_optimum(x_d, f_h, cfg.alpha)
+    x_ref = rq.null_space_optimum(x_d, f_h, cfg.alpha)
     free_lo, free_hi = np.full(n, -np.inf), np.full(n, np.inf)
     mu = qp.mu(f_h)
     lo, hi = qp.bounds(x_d, free_lo, free_hi)

@@ -67,6 +67,7 @@ __all__ = [
     "energy_matrix",
     "lvi_matrices",
     "lvi_residual",
+    "null_space_optimum",
     "optimal_equality_scale",
     "pdnn_bounds",
     "pdnn_field",
@@ -205,6 +206,19 @@ def settling_units(n: int, beta: float, tolerance: float = SETTLING_TOLERANCE) -
     # Linear interpolation of the last crossing between grid points k and k + 1.
     frac = (rel[k] - tolerance) / (rel[k] - rel[k + 1])
     return float((k + frac) * step)
+
+
+def null_space_optimum(x_d: np.ndarray, f_h: float, alpha: float) -> np.ndarray:
+    """x̃_d* of (19)-(20) without bounds by an independent closed form [m]: the pinned
+    deformations of (15) are 0 and the free block solves R_ff Φ_f = α F̂_f (stationarity).
+
+    A reference for the KKT solve and the PDNN (tests, ``analysis/pdnn_convergence.py``).
+    """
+    R = energy_matrix(len(x_d))
+    free = np.arange(2, len(x_d) - 2)
+    phi = np.zeros(len(x_d))
+    phi[free] = scipy.linalg.solve(R[np.ix_(free, free)], alpha * f_h * np.ones(len(free)))
+    return x_d + phi
 
 
 class ScaledReshapingQp:

@@ -23,14 +23,6 @@ def test_third_difference_matrix_is_a_third_difference():
     np.testing.assert_array_equal(B @ x, x[[0, 1, N - 2, N - 1]])
 
 
-def _null_space_optimum(x_d, f_h, alpha):
-    """Independent closed form: pinned Φ = 0, free block R_ff Φ_f = α F̂_f (stationarity)."""
-    R = rq.energy_matrix(len(x_d))
-    free = np.arange(2, len(x_d) - 2)
-    phi = np.zeros(len(x_d))
-    phi[free] = scipy.linalg.solve(R[np.ix_(free, free)], alpha * f_h * np.ones(len(free)))
-    return x_d + phi
-
 
 def test_kkt_solution_is_feasible_stationary_and_matches_solvers():
     qp = rq.ScaledReshapingQp(N, ALPHA)
@@ -44,7 +36,7 @@ def test_kkt_solution_is_feasible_stationary_and_matches_solvers():
     # ... and of the scaled problem, absolutely: W_s Φ + c_s − B_sᵀ y = 0 (all rows).
     stat = qp.W @ v[:N] + qp.mu(F_H)[:N] - qp.Bs.T @ v[N:]
     assert np.linalg.norm(stat) <= 1e-9
-    np.testing.assert_allclose(x, _null_space_optimum(X_D, F_H, ALPHA), atol=1e-12)
+    np.testing.assert_allclose(x, rq.null_space_optimum(X_D, F_H, ALPHA), atol=1e-12)
     for name in ("osqp", "clarabel"):
         solver = rq.QpSolver(N, ALPHA, name)
         solver.update(X_D, F_H, -np.inf, np.inf)
@@ -59,7 +51,7 @@ def test_solvers_can_be_updated_between_calls():
     solver = rq.QpSolver(N, ALPHA, "osqp")
     for f_h, shift in ((10.0, 0.0), (-4.0, 0.1), (25.0, -0.2)):
         solver.update(X_D + shift, f_h, -np.inf, np.inf)
-        np.testing.assert_allclose(solver.solve(), _null_space_optimum(X_D + shift, f_h, ALPHA),
+        np.testing.assert_allclose(solver.solve(), rq.null_space_optimum(X_D + shift, f_h, ALPHA),
                                    atol=1e-6)
 
 
