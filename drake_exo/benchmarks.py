@@ -165,7 +165,7 @@ def _sim_run(progress, scenario, overrides, integrator, accuracy, duration):
     summary = summarize(result)
     s = result.signals
     gap = s["gap"][:, 0]
-    latches = latch_times(s["t"], gap)
+    latches = latch_times(s["latch_time"])
     report = settling_report(s["t"], gap, _windows_from_run(s["t"], gap,
                                                             sc.reshaping.window, latches))
     stats = dict(result.stats)

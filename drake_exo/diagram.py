@@ -108,7 +108,7 @@ def _build_outer_loop(scenario: Scenario, desired, kinematics):
                     joints.GetInputPort("task_reference"))
     builder.ExportInput(reshaper.GetInputPort("F_h"), "F_measured")
     builder.ConnectToSame(reshaper.GetInputPort("F_h"), impedance.GetInputPort("F_h"))
-    for name in ("x_d", "xdot_d", "residual", "gap"):
+    for name in ("x_d", "xdot_d", "residual", "gap", "latch_time"):
         builder.ExportOutput(reshaper.GetOutputPort(name), name)
     for name in ("x_r", "xdot_r"):
         builder.ExportOutput(impedance.GetOutputPort(name), name)
@@ -159,7 +159,8 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
     Exported outputs: ``state`` ([q; q̇]), ``F_h`` (true force), ``F_measured``, ``x_d``,
     ``xdot_d`` (reshaped), ``x_r`` (compliant), ``q_r``, ``qdot_r``, ``tau``, ``tau_command``,
     ``tau_e``, ``f_dis``, ``diagnostics``, ``adaptive_state`` (the controller's weights and
-    observer, layout ``controller.state_slices``), ``residual`` and ``gap`` (PDNN).
+    observer, layout ``controller.state_slices``), ``residual`` and ``gap`` (PDNN),
+    ``latch_time`` (t_i of the last latched window, −1 before the first).
 
     ``log_periods`` (exported output name → period [s]) adds a VectorLogSink for each of those
     outputs inside the diagram itself (``ExoDiagram.loggers``): simulating the diagram
@@ -199,7 +200,8 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
         "F_measured": human.GetOutputPort("F_measured"),
         "f_dis": disturbance.get_output_port(),
     }
-    for name in ("x_d", "xdot_d", "x_r", "xdot_r", "q_r", "qdot_r", "residual", "gap"):
+    for name in ("x_d", "xdot_d", "x_r", "xdot_r", "q_r", "qdot_r", "residual", "gap",
+                 "latch_time"):
         exports[name] = outer.GetOutputPort(name)
     for name in ("tau", "tau_command", "tau_e", "diagnostics", "adaptive_state"):
         exports[name] = inner.GetOutputPort(name)

@@ -373,6 +373,17 @@ class BezierBasis:
         basis[2] *= 1.0 / (T * T)
         return basis @ control_points.T
 
+    def evaluate_moving(self, points: np.ndarray, rates: np.ndarray, accels: np.ndarray,
+                        t0: float, T: float, t: float) -> np.ndarray:
+        """[value, d/dt, d²/dt²] at time t of a curve whose control points move: P(t) with
+        Ṗ, P̈ given (each (dim, n)): x = bP, ẋ = b'P + bṖ, ẍ = b''P + 2b'Ṗ + bP̈. Shape (3, dim)."""
+        up = ((t - t0) / T) ** self.powers
+        b, b1, b2 = (up @ self._G).reshape(3, self.n)
+        b1 = b1 * (1.0 / T)
+        b2 = b2 * (1.0 / (T * T))
+        return np.stack([points @ b, points @ b1 + rates @ b,
+                         points @ b2 + 2.0 * (rates @ b1) + accels @ b])
+
 
 # --- Verification and benchmarking helpers (analysis/pdnn_convergence.py) -------------------
 

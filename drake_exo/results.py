@@ -86,13 +86,11 @@ def summarize(result: RunResult) -> dict:
     )
 
 
-def latch_times(t: np.ndarray, gap: np.ndarray) -> np.ndarray:
-    """Times at which a window was latched: the gap restarts at 1 (v = 0 is no deformation,
-    so ‖x̃ − x̃*‖ / ‖x̃* − x_d‖ = 1) from a settled value. Latches and logging share the
-    check grid and the logger samples before the latch's update, so the jump shows one
-    sample after t_i: t_i is the sample before it."""
-    jumps = np.flatnonzero((gap[1:] > 0.5) & (gap[1:] - gap[:-1] > 0.25))
-    return t[jumps]
+def latch_times(latch_time: np.ndarray) -> np.ndarray:
+    """Times t_i [s] at which a window was latched, from the logged ``latch_time`` signal
+    (t_i of the last latched window, −1 before the first)."""
+    values = np.asarray(latch_time).ravel()
+    return np.unique(values[values >= 0.0])
 
 
 def pdnn_max_gap(result: RunResult) -> float:
@@ -101,7 +99,7 @@ def pdnn_max_gap(result: RunResult) -> float:
     s, config = result.signals, result.scenario.reshaping
     t, gap = s["t"], s["gap"][:, 0]
     settled = np.zeros(len(t), dtype=bool)
-    starts = latch_times(t, gap)
+    starts = latch_times(s["latch_time"])
     ends = np.append(starts[1:], np.inf)[: len(starts)]
     for start, end in zip(starts, ends, strict=True):
         after = t > start + config.settling_time + 1e-9  # the exact network is at 2 % at T

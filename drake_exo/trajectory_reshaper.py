@@ -1,64 +1,74 @@
 """Trajectory reshaper block of Fig. 2: QP (19)-(21) solved online by the LVI-PDNN (27).
 
-State (in the Context):
+The network (27) is the `drake_exo.pdnn_network.PdnnNetwork` system. How it is integrated is
+``ReshapingConfig.pdnn_integration``:
 
-- continuous: v, 2 × (N + 4): per task axis [Φ (N waypoint deformations [m]); y (4 scaled
-  duals)], axis x first, stored times ``STATE_SCALE`` (= 100: Φ in cm) so that the
-  integrator's error control resolves it (``pdnn_state`` returns v itself). The QP is scaled
-  as documented in `drake_exo.reshaping_qp`.
-- abstract: a `ReshapingWindow` — the latched t_i, the segment x_d of the current desired
-  trajectory at the N waypoints, F̂_h = 1·f_h(t_i) (11), the PDNN's μ and bounds, the exact
-  optimum (KKT, or OSQP when a bound is active) and earlier, frozen deformations.
+- ``per_window`` (default): inside a window nothing enters the network (F̂_h, μ and the bounds
+  are latched at t_i by (11)), so at the latch the reshaper simulates it through the whole
+  window in a `Simulator` of its own (`WindowIntegrator`, radau3 by default) and keeps its
+  trajectory, a continuous interpolant, in the window. The reshaper then has no continuous
+  state and the closed loop's integrator does not pay the network's stiffness.
+- ``inline``: v is continuous state of the reshaper, 2 × (N + 4) stored × ``STATE_SCALE``,
+  integrated by the closed loop's own integrator (the cross-check of ``per_window``; it pins
+  an explicit integrator's step at the network's stability limit while a window is live).
+
+Abstract state: a `ReshapingWindow` — the latched t_i, the segment x_d of the current desired
+trajectory at the N waypoints, F̂_h = 1·f_h(t_i) (11), the PDNN's μ and bounds, the exact
+optimum (KKT, or OSQP when a bound is active), earlier, frozen deformations and, per window,
+the network's trajectory.
 
 Events: every ``check_period`` an unrestricted update samples F_h. If ‖F_h‖ > force_threshold
 (with ``latch_on: onset``, only if it was not at the previous check) and no window is active
 (or one is, but was latched at least ``relatch_interval`` ago) it latches a window at the
 current time t_i: the live deformation (if any) is frozen into the base trajectory, the new
-segment is sampled from that base, and v is reset to 0 (zero
-deformation, zero duals), so the reference is continuous. The first check at or after t_f
-ends the window; from then on v̇ = 0 (the network is idle and costs an explicit integrator
-nothing). The same check holds the network still once it has converged: when its relative
-gap to the window's exact optimum (the ``gap`` output, ‖x̃ − x̃*‖ / ‖x̃* − x_d‖) is at most
-``freeze_tolerance``, the window is marked settled and v̇ = 0 until the next latch, so the
-stiff network stops limiting explicit integrator steps. This is a simulation device, not part
-of the network: it reads the exact optimum the window keeps for verification. (A test the
-network could run itself, the residual bound κ‖r‖ / (‖Φ‖ − κ‖r‖) of ``gap_bound`` with r the
-LVI residual (25) and κ = ‖H⁻¹‖₂, is a true bound without an active bound, but integration
-noise in the fast modes keeps it far above the gap at the accuracies used here.) Windows that
-would end after ``duration`` follow ``past_end_policy``.
+segment is sampled from that base, and v starts at 0 (zero deformation, zero duals), so the
+reference is continuous. The first check at or after t_f ends the window. Inline only, the
+same check holds the network still once its relative gap to the window's exact optimum is at
+most ``freeze_tolerance`` (v̇ = 0 until the next latch): a simulation device that spares the
+explicit integrator, not part of the network. Windows that would end after ``duration``
+follow ``past_end_policy``.
 
 Output: x_d = base + Φ(t) on [t_i, t_f], where base = x_d* + frozen deformations and Φ(t) is
-the degree N−1 Bezier curve whose control points are the PDNN's primal waypoints, clipped to
-the bounds (so by the convex-hull property the curve respects (21)) and with the four pinned
-points of (15) set to their value 0, so Φ and Φ̇ vanish at t_i and t_f. ẋ_d, ẍ_d are the time
-derivatives of that curve at fixed control points (the planned motion; the network's own rate
-of change is not included). All outputs depend on time and state only, never on F_h.
+the degree N−1 Bezier curve whose control points P(t) are the PDNN's primal waypoints, clipped
+to the bounds and with the four pinned points of (15) set to their value 0, so Φ and Φ̇
+vanish at t_i and t_f. The curve is bounded by (21) only at the waypoints: base moves between
+them, so x_d may leave the box slightly between waypoints (the paper bounds waypoints only).
+ẋ_d and ẍ_d are the time derivatives of that reference itself, control points moving:
+ẋ_d = B'(t)P + B(t)Ṗ, ẍ_d = B''(t)P + 2B'(t)Ṗ + B(t)P̈, with Ṗ the network's rate. ẍ_d
+jumps at t_f (the curve is C¹ there: (15) pins two waypoints at each end, not three). All
+outputs depend on time and state only, never on F_h.
 """
 
 import dataclasses
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
 
 from drake_exo.config_io import ConfigError, check_nonnegative, check_positive
 from drake_exo.desired_trajectory import DesiredTrajectory
+from drake_exo.pdnn_network import (
+    STATE_SCALE,
+    PdnnTrajectory,
+    WindowIntegrator,
+    pdnn_field_rate_rows,
+    pdnn_field_rows,
+)
 from drake_exo.reshaping_qp import BezierBasis, QpSolver, ScaledReshapingQp, lvi_residual
 
-__all__ = ["LATCH_ON", "PAST_END_POLICIES", "STATE_SCALE", "ReshapingConfig",
-           "ReshapingWindow", "TrajectoryReshaper"]
+__all__ = ["LATCH_ON", "PAST_END_POLICIES", "PDNN_INTEGRATION", "PDNN_INTEGRATORS",
+           "STATE_SCALE", "ReshapingConfig", "ReshapingWindow", "TrajectoryReshaper"]
 
 #: What to do with a window that would end after the run's duration.
 PAST_END_POLICIES = ("skip", "run_past")
 #: When a push latches a window (``ReshapingConfig.latch_on``).
 LATCH_ON = ("push", "onset")
+#: How the network (27) is integrated (``ReshapingConfig.pdnn_integration``).
+PDNN_INTEGRATION = ("per_window", "inline")
+#: Integrators a window's network may use: implicit ones (it is stiff), and runge_kutta3 for
+#: comparison (113k steps per window at the default settling time).
+PDNN_INTEGRATORS = ("radau3", "radau1", "implicit_euler", "runge_kutta3")
 _EPS = 1e-9
-#: The continuous state holds v × STATE_SCALE. Drake's error control is absolute for states
-#: below 1 in magnitude, and the deformations are ~1e-2 m: unscaled, the PDNN would be
-#: resolved to ~accuracy / 1e-2 relative, far from its own 1e-4 steady-state gap (measured at
-#: accuracy 1e-4: a full window's final gap 8.3e-4 unscaled, 9.5e-5 with ×100, and 5 % fewer
-#: steps since integration noise in the stiff modes no longer rejects steps).
-STATE_SCALE = 100.0
 
 
 @dataclasses.dataclass
@@ -77,7 +87,16 @@ class ReshapingConfig:
     #: is 20 α f_h, so the default turns a 10 N push into 3.0 cm (2.3 cm on the Bezier).
     alpha: float = 1.5e-4
     #: PDNN settling time [s]: primal relative error below 2 % for good (sets λ of (27)).
-    settling_time: float = 0.4
+    #: The default 0.02 s is the paper's speed (it reports convergence in 0.018 s); the gap
+    #: is below 1e-4 after 0.044 s, long before the first free waypoint at t_i + 2δ.
+    settling_time: float = 0.02
+    #: "per_window": the network is integrated through each window at its latch, in its own
+    #: Simulator (module docstring); "inline": as continuous state of the closed loop.
+    pdnn_integration: str = "per_window"
+    #: Integrator and accuracy of a window's own Simulator (``per_window``); radau3 at 1e-4
+    #: was the fastest measured (`drake_exo.pdnn_network`).
+    pdnn_integrator: str = "radau3"
+    pdnn_accuracy: float = 1e-4
     #: ξ⁻, ξ⁺ of (21): task-space box [m] (x, z) the reshaped waypoints must stay in.
     lower_bound: list[float] = dataclasses.field(default_factory=lambda: [0.10, -0.50])
     upper_bound: list[float] = dataclasses.field(default_factory=lambda: [0.50, -0.10])
@@ -93,8 +112,9 @@ class ReshapingConfig:
     #: A window ending after the run: "skip" does not latch it, "run_past" latches it anyway
     #: (the reference stays defined past the end).
     past_end_policy: str = "skip"
-    #: The PDNN is held still (v̇ = 0) once its relative gap to the window's exact optimum is
-    #: at most this (checked every ``check_period``; module docstring); 0 never holds it.
+    #: ``inline`` only: the PDNN is held still (v̇ = 0) once its relative gap to the window's
+    #: exact optimum is at most this (checked every ``check_period``; module docstring); 0
+    #: never holds it.
     #: The default is the steady-state gap of the settling criterion, 1e-4.
     freeze_tolerance: float = 1e-4
 
@@ -127,6 +147,16 @@ class ReshapingConfig:
         if self.latch_on not in LATCH_ON:
             raise ConfigError(source, "reshaping.latch_on",
                               f"must be one of {LATCH_ON}, got {self.latch_on!r}")
+        if self.pdnn_integration not in PDNN_INTEGRATION:
+            raise ConfigError(source, "reshaping.pdnn_integration",
+                              f"must be one of {PDNN_INTEGRATION}, "
+                              f"got {self.pdnn_integration!r}")
+        if self.pdnn_integrator not in PDNN_INTEGRATORS:
+            raise ConfigError(source, "reshaping.pdnn_integrator",
+                              f"must be one of {PDNN_INTEGRATORS}, got {self.pdnn_integrator!r}")
+        if not 0 < self.pdnn_accuracy <= 1e-2:
+            raise ConfigError(source, "reshaping.pdnn_accuracy",
+                              f"must be in (0, 1e-2], got {self.pdnn_accuracy!r}")
         if self.past_end_policy not in PAST_END_POLICIES:
             raise ConfigError(source, "reshaping.past_end_policy",
                               f"must state what to do with a window running past the end "
@@ -157,7 +187,9 @@ class ReshapingWindow:
     gap_scale: float = 0.0
     #: Earlier windows' deformations, frozen at a re-latch: (t0, t1, control points (2, N)).
     frozen: tuple = ()
-    #: The PDNN has converged (``freeze_tolerance``) and is held still; when it was.
+    #: ``per_window``: the network's trajectory through the window, in time since t_i.
+    trajectory: PdnnTrajectory | None = None
+    #: ``inline``: the PDNN has converged (``freeze_tolerance``) and is held still; when.
     settled: bool = False
     settled_at: float = np.nan
     #: ‖F_h‖ > force_threshold at the last check (tracked with ``latch_on: onset``).
@@ -165,7 +197,9 @@ class ReshapingWindow:
 
 
 class TrajectoryReshaper(LeafSystem):
-    """F_h → reshaped x_d, ẋ_d, ẍ_d (2 each), PDNN residual (1), gap to the optimum (1)."""
+    """F_h → reshaped [x_d; ẋ_d; ẍ_d] (``desired``, 6) and each part (2 each), PDNN residual
+    (1), gap to the window's optimum (1), ``latch_time`` (1: t_i of the last latched window
+    [s], −1 before the first)."""
 
     def __init__(self, config: ReshapingConfig, desired: DesiredTrajectory, duration: float,
                  source: str = "<reshaping>"):
@@ -177,10 +211,8 @@ class TrajectoryReshaper(LeafSystem):
         self._qp = ScaledReshapingQp(n_way, config.alpha)
         self._lam = self._qp.lambda_for(config.settling_time)
         self._n = n_way + 4
-        self._Ht = self._qp.H.T.copy()
-        self._I_minus_Ht = np.eye(self._n) - self._Ht
-        self._scale = float(STATE_SCALE)
-        self._lam_I_plus_H = self._scale * self._lam * (np.eye(self._n) + self._qp.H)
+        self._I_minus_Ht = np.eye(self._n) - self._qp.H.T
+        self._lam_I_plus_H = self._lam * (np.eye(self._n) + self._qp.H)
         self._bezier = BezierBasis(n_way)
         self._offsets = config.delta * np.arange(n_way)
         self._free = np.ones(n_way)
@@ -188,16 +220,27 @@ class TrajectoryReshaper(LeafSystem):
         self._lower = np.asarray(config.lower_bound, dtype=float)
         self._upper = np.asarray(config.upper_bound, dtype=float)
         self._bounded_solver = QpSolver(n_way, config.alpha, "osqp")
-        #: κ = ‖H⁻¹‖₂ of the freeze test (module docstring).
+        #: κ = ‖H⁻¹‖₂ of the residual bound (``gap_bound``).
         self._kappa = float(np.linalg.norm(self._qp.H_inverse, 2))
+        self._inline = config.pdnn_integration == "inline"
+        self._window_integrator = None if self._inline else WindowIntegrator(
+            self._qp, self._lam, config.pdnn_integrator, config.pdnn_accuracy)
 
-        self.DeclareContinuousState(2 * self._n)
+        if self._inline:
+            self.DeclareContinuousState(2 * self._n)
         self._window_index = self.DeclareAbstractState(AbstractValue.Make(ReshapingWindow()))
         self.DeclareVectorInputPort("F_h", 2)
         if config.enabled:
             self.DeclarePeriodicUnrestrictedUpdateEvent(config.check_period, 0.0, self._latch)
-        depends = {self.time_ticket(), self.xc_ticket(),
-                   self.abstract_state_ticket(self._window_index)}
+        depends = {self.time_ticket(), self.abstract_state_ticket(self._window_index)}
+        if self._inline:
+            depends.add(self.xc_ticket())
+        #: The network's (v, v̇, v̈) at the context's time, shared by every output.
+        self._network_cache = self.DeclareCacheEntry(
+            description="network (v, v̇, v̈)",
+            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make((None, None, None)),
+                                         calc=self._calc_network),
+            prerequisites_of_calc=depends)
         #: [x_d; ẋ_d; ẍ_d] in one port, for the impedance model (one crossing, not three);
         #: the x_d, xdot_d, xddot_d outputs read its (cached) value.
         self._desired_port = self.DeclareVectorOutputPort(
@@ -211,6 +254,9 @@ class TrajectoryReshaper(LeafSystem):
                                      prerequisites_of_calc=depends)
         self.DeclareVectorOutputPort("gap", 1, self._calc_gap,
                                      prerequisites_of_calc=depends)
+        self.DeclareVectorOutputPort(
+            "latch_time", 1, self._calc_latch_time,
+            prerequisites_of_calc={self.abstract_state_ticket(self._window_index)})
 
     # --- Public helpers -------------------------------------------------------------------
 
@@ -223,58 +269,86 @@ class TrajectoryReshaper(LeafSystem):
     def qp(self) -> ScaledReshapingQp:
         return self._qp
 
+    @property
+    def window_integrator(self) -> WindowIntegrator | None:
+        """The per-window network integrator (None inline), for its statistics."""
+        return self._window_integrator
+
     def latched_window(self, context) -> ReshapingWindow:
         """The window in ``context`` (with its exact optimum ``x_opt``), for verification."""
         return context.get_abstract_state(self._window_index).get_value()
 
     def pdnn_state(self, context) -> np.ndarray:
-        """v, shape (2, N + 4) (a copy)."""
-        return self._v(context).copy()
-
-    def _v(self, context) -> np.ndarray:
-        """v, shape (2, N + 4), from the context's state (which holds v × STATE_SCALE)."""
-        return context.get_continuous_state_vector().get_value().reshape(2, self._n) * (
-            1.0 / self._scale)
-
-    def _residuals(self, v: np.ndarray, window: ReshapingWindow) -> np.ndarray:
-        """The LVI residual (25) per axis, ‖P_Ω(v − (Hv + μ)) − v‖, shape (2,)."""
-        return np.array([lvi_residual(v[a], self._qp.H, window.mu[a], window.lower[a],
-                                      window.upper[a]) for a in range(2)])
-
-    def gap_bound(self, context) -> float:
-        """The residual bound κ‖r‖ / (‖Φ‖ − κ‖r‖) on the live window's relative gap (inf if
-        ‖Φ‖ <= κ‖r‖, 0 without a window); the freeze test of the module docstring."""
-        window = self.latched_window(context)
-        return self._gap_bound(self._v(context), window) if window.active else 0.0
-
-    def _gap_bound(self, v: np.ndarray, window: ReshapingWindow) -> float:
-        bound = self._kappa * float(np.linalg.norm(self._residuals(v, window)))
-        size = float(np.linalg.norm(v[:, :self._config.num_waypoints]))
-        return bound / (size - bound) if size > bound else np.inf
+        """v at the context's time, shape (2, N + 4) (a copy; zeros without a window)."""
+        v = self._network(context)[0]
+        return np.zeros((2, self._n)) if v is None else v.copy()
 
     def pdnn_primal(self, context) -> np.ndarray:
         """x̃_d(t) = x_d + Φ(t) [m] of the live window, shape (2, N)."""
         window = self.latched_window(context)
         return window.x_d + self.pdnn_state(context)[:, :self._config.num_waypoints]
 
-    # --- Dynamics ---------------------------------------------------------------------------
+    def gap_bound(self, context) -> float:
+        """The residual bound κ‖r‖ / (‖Φ‖ − κ‖r‖) on the live window's relative gap (inf if
+        ‖Φ‖ <= κ‖r‖, 0 without a window), with r the LVI residual (25) and κ = ‖H⁻¹‖₂: a true
+        bound without an active bound."""
+        window = self.latched_window(context)
+        if not window.active:
+            return 0.0
+        v = self.pdnn_state(context)
+        bound = self._kappa * float(np.linalg.norm(self._residuals(v, window)))
+        size = float(np.linalg.norm(v[:, :self._config.num_waypoints]))
+        return bound / (size - bound) if size > bound else np.inf
+
+    # --- The network --------------------------------------------------------------------------
+
+    def _network(self, context) -> tuple:
+        return self._network_cache.Eval(context)
+
+    def _calc_network(self, context, value: AbstractValue) -> None:
+        """(v, v̇, v̈) of the live window at the context's time, or Nones without one."""
+        window = context.get_abstract_state(self._window_index).get_value()
+        if not window.active:
+            value.set_value((None, None, None))
+        elif self._inline:
+            v = context.get_continuous_state_vector().get_value().reshape(2, self._n) * (
+                1.0 / STATE_SCALE)
+            if window.settled:
+                zero = np.zeros_like(v)
+                value.set_value((v, zero, zero))
+                return
+            vdot = pdnn_field_rows(v, self._I_minus_Ht, self._lam_I_plus_H, window.mu,
+                                   window.lower, window.upper)
+            vddot = pdnn_field_rate_rows(v, vdot, self._I_minus_Ht, self._lam_I_plus_H,
+                                         window.mu, window.lower, window.upper)
+            value.set_value((v, vdot, vddot))
+        else:
+            value.set_value(window.trajectory.evaluate(context.get_time() - window.t_i))
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        window = context.get_abstract_state(self._window_index).get_value()
-        out = derivatives.get_mutable_vector().get_mutable_value()
-        if not window.active or window.settled:
-            out[:] = 0.0
+        if not self._inline:
             return
-        v = self._v(context)
-        # (27) for both axes as rows: v − Hv is row v(I − Hᵀ), (I + Hᵀ)e is row e(I + H).
-        e = np.minimum(np.maximum(v @ self._I_minus_Ht - window.mu, window.lower),
-                       window.upper) - v
-        np.matmul(e, self._lam_I_plus_H, out=out.reshape(2, self._n))
+        vdot = self._network(context)[1]
+        out = derivatives.get_mutable_vector()
+        if vdot is None:
+            out.SetZero()
+        else:
+            out.SetFromVector(STATE_SCALE * vdot.ravel())
+
+    def _residuals(self, v: np.ndarray, window: ReshapingWindow) -> np.ndarray:
+        """The LVI residual (25) per axis, ‖P_Ω(v − (Hv + μ)) − v‖, shape (2,)."""
+        return np.array([lvi_residual(v[a], self._qp.H, window.mu[a], window.lower[a],
+                                      window.upper[a]) for a in range(2)])
+
+    def _gap(self, v: np.ndarray, window: ReshapingWindow) -> float:
+        """‖x̃ − x̃*‖ / ‖x̃* − x_d‖ of the live window (the ``gap`` output)."""
+        phi_err = v[:, :self._config.num_waypoints] - (window.x_opt - window.x_d)
+        return float(np.linalg.norm(phi_err)) * window.gap_scale
 
     # --- Events -----------------------------------------------------------------------------
 
     def _deformation_points(self, v: np.ndarray, window: ReshapingWindow) -> np.ndarray:
-        """Bezier control points of Φ: the primal clipped to (21), pinned points of (15) = 0."""
+        """Bezier control points P of Φ: the primal clipped to (21), pinned points of (15) = 0."""
         n = self._config.num_waypoints
         points = np.maximum(v[:, :n], window.lower[:, :n])
         np.minimum(points, window.upper[:, :n], out=points)
@@ -306,15 +380,17 @@ class TrajectoryReshaper(LeafSystem):
         if pushing and may_latch and fits:
             new = self._new_window(t, force, window, self.pdnn_state(context))
             abstract.set_value(dataclasses.replace(new, pushing=pushing) if onset else new)
-            state.get_mutable_continuous_state().SetFromVector(np.zeros(2 * self._n))
+            if self._inline:
+                state.get_mutable_continuous_state().SetFromVector(np.zeros(2 * self._n))
             return EventStatus.Succeeded()
         changes = {}
         if onset and pushing != window.pushing:
             changes["pushing"] = pushing
         if ended:
             changes["active"] = False
-        elif (window.active and not window.settled and cfg.freeze_tolerance > 0
-                and self._gap(self._v(context), window) <= cfg.freeze_tolerance):
+        elif (self._inline and window.active and not window.settled
+                and cfg.freeze_tolerance > 0
+                and self._gap(self.pdnn_state(context), window) <= cfg.freeze_tolerance):
             changes.update(settled=True, settled_at=t)
         if changes:
             abstract.set_value(dataclasses.replace(window, **changes))
@@ -342,15 +418,18 @@ class TrajectoryReshaper(LeafSystem):
             phi = v_star[:n]
             if np.any(phi < lower[axis, :n] - _EPS) or np.any(phi > upper[axis, :n] + _EPS):
                 self._bounded_solver.update(x_d[axis], force[axis], x_d[axis] + lower[axis, :n],
-                                      x_d[axis] + upper[axis, :n])
+                                            x_d[axis] + upper[axis, :n])
                 phi = self._bounded_solver.solve() - x_d[axis]
                 v_star = np.concatenate([phi, qp.dual_from_primal(phi, mu[axis])])
             x_opt[axis], v_opt[axis] = x_d[axis] + phi, v_star
         size = float(np.linalg.norm(x_opt - x_d))
+        trajectory = None if self._inline else self._window_integrator.integrate(
+            cfg.window, mu, lower, upper)
         return ReshapingWindow(
             active=True, t_i=t, t_f=t + cfg.window, times=times, x_d=x_d,
             f_h=np.array(force, dtype=float), mu=mu, lower=lower, upper=upper, x_opt=x_opt,
-            v_opt=v_opt, gap_scale=1.0 / size if size > 0 else 0.0, frozen=frozen)
+            v_opt=v_opt, gap_scale=1.0 / size if size > 0 else 0.0, frozen=frozen,
+            trajectory=trajectory)
 
     # --- Outputs ----------------------------------------------------------------------------
 
@@ -359,9 +438,17 @@ class TrajectoryReshaper(LeafSystem):
         window = context.get_abstract_state(self._window_index).get_value()
         out = self._base(t, window.frozen)
         if window.active and window.t_i <= t <= window.t_f:
-            v = self._v(context)
-            out += self._bezier.evaluate(self._deformation_points(v, window), window.t_i,
-                                         window.t_f - window.t_i, t)
+            v, vdot, vddot = self._network(context)
+            lo, hi = window.lower[:, :self._config.num_waypoints], window.upper[
+                :, :self._config.num_waypoints]
+            primal = v[:, :self._config.num_waypoints]
+            # Ṗ, P̈: the primal's rate where it is inside (21) and not pinned, else 0.
+            moving = ((primal > lo) & (primal < hi)) * self._free
+            out += self._bezier.evaluate_moving(
+                self._deformation_points(v, window),
+                moving * vdot[:, :self._config.num_waypoints],
+                moving * vddot[:, :self._config.num_waypoints],
+                window.t_i, window.t_f - window.t_i, t)
         output.SetFromVector(out.ravel())
 
     def _calc_residual(self, context, output: BasicVector):
@@ -369,16 +456,16 @@ class TrajectoryReshaper(LeafSystem):
         if not window.active:
             output.SetAtIndex(0, 0.0)
             return
-        output.SetAtIndex(0, float(np.linalg.norm(self._residuals(self._v(context), window))))
+        output.SetAtIndex(0, float(np.linalg.norm(self._residuals(self._network(context)[0],
+                                                                  window))))
 
     def _calc_gap(self, context, output: BasicVector):
         window = context.get_abstract_state(self._window_index).get_value()
         if not window.active:
             output.SetAtIndex(0, 0.0)
             return
-        output.SetAtIndex(0, self._gap(self._v(context), window))
+        output.SetAtIndex(0, self._gap(self._network(context)[0], window))
 
-    def _gap(self, v: np.ndarray, window: ReshapingWindow) -> float:
-        """‖x̃ − x̃*‖ / ‖x̃* − x_d‖ of the live window (the ``gap`` output)."""
-        phi_err = v[:, :self._config.num_waypoints] - (window.x_opt - window.x_d)
-        return float(np.linalg.norm(phi_err)) * window.gap_scale
+    def _calc_latch_time(self, context, output: BasicVector):
+        t_i = context.get_abstract_state(self._window_index).get_value().t_i
+        output.SetAtIndex(0, t_i if np.isfinite(t_i) else -1.0)

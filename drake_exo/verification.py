@@ -353,7 +353,7 @@ def pdnn_claims(scenario: Scenario, s: dict) -> tuple[list[Claim], dict, dict]:
     rho = float(np.linalg.svd(qp.H, compute_uv=False)[-1] ** 2)
     linear_rate = lam * rq.rate_spread(qp.H)[1]
     t_fine = rq.settling_units(cfg.num_waypoints, qp.beta, FINE_TOLERANCE) / lam
-    starts = latch_times(t, gap)  # the sample before each jump of the gap
+    starts = latch_times(s["latch_time"])
     windows = []
     for j, t_i in enumerate(starts):
         end = min(starts[j + 1] if j + 1 < len(starts) else np.inf, t_i + cfg.window, t[-1])

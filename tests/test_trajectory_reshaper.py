@@ -40,15 +40,21 @@ def _outputs(simulator, reshaper):
     return out
 
 
-def test_ports_and_no_direct_feedthrough():
-    reshaper = TrajectoryReshaper(ReshapingConfig(), DESIRED, 20.0)
+#: The inline network at its former default settling time, where an explicit integrator
+#: crosses a window in ~5.7k steps (at the default 0.02 s it would need ~113k).
+INLINE = dict(pdnn_integration="inline", settling_time=0.4)
+
+
+@pytest.mark.parametrize("mode, states", [("per_window", 0), ("inline", 2 * (11 + 4))])
+def test_ports_and_no_direct_feedthrough(mode, states):
+    reshaper = TrajectoryReshaper(ReshapingConfig(pdnn_integration=mode), DESIRED, 20.0)
     assert reshaper.get_input_port(0).get_name() == "F_h"
     sizes = {reshaper.get_output_port(i).get_name(): reshaper.get_output_port(i).size()
              for i in range(reshaper.num_output_ports())}
     assert sizes == {"x_d": 2, "xdot_d": 2, "xddot_d": 2, "desired": 6, "residual": 1,
-                     "gap": 1}
+                     "gap": 1, "latch_time": 1}
     assert not reshaper.HasAnyDirectFeedthrough()
-    assert reshaper.num_continuous_states() == 2 * (11 + 4)
+    assert reshaper.num_continuous_states() == states
 
 
 def test_zero_force_gives_the_desired_trajectory_exactly():
@@ -61,11 +67,13 @@ def test_zero_force_gives_the_desired_trajectory_exactly():
         assert out["gap"][0] == 0.0 and out["residual"][0] == 0.0
 
 
-def test_pdnn_converges_to_the_exact_optimum_and_lyapunov_never_grows():
-    """Theorem 3 on the simulated state: gap <= 2 % by 0.5 s, <= 1e-4 later, ‖v − v*‖ ↓
-    (the network's own dynamics: never held still)."""
+@pytest.mark.parametrize("mode", [{}, INLINE], ids=["per_window", "inline"])
+def test_pdnn_converges_to_the_exact_optimum_and_lyapunov_never_grows(mode):
+    """Theorem 3 on the simulated state: gap <= 2 % by the settling time, <= 1e-4 later,
+    ‖v − v*‖ ↓ at every accepted step of whichever integrator carries the network (the
+    network's own dynamics: never held still)."""
     config = ReshapingConfig(delta=0.2, relatch_interval=100.0,  # one 2 s window
-                             freeze_tolerance=0.0)
+                             freeze_tolerance=0.0, **mode)
     t_i = 0.3
     simulator, reshaper = _build(config, [0.0, t_i, 100.0],
                                  [[0.0, 0.0], [10.0, -6.0], [10.0, -6.0]])
@@ -79,7 +87,7 @@ def test_pdnn_converges_to_the_exact_optimum_and_lyapunov_never_grows():
             samples.append((root_context.get_time(), np.linalg.norm(v - window.v_opt)))
 
     simulator.set_monitor(monitor)
-    simulator.AdvanceTo(t_i + 0.5)
+    simulator.AdvanceTo(t_i + config.settling_time + 1e-3)
     ctx = reshaper.GetMyContextFromRoot(simulator.get_context())
     window = reshaper.latched_window(ctx)
     assert window.t_i == pytest.approx(t_i, abs=1e-9)
@@ -101,8 +109,11 @@ def test_pdnn_converges_to_the_exact_optimum_and_lyapunov_never_grows():
     assert _outputs(simulator, reshaper)["gap"][0] <= 1e-4
     # Limited by the integration error (~1e-7 in v at accuracy 1e-6), not by the network.
     assert _outputs(simulator, reshaper)["residual"][0] <= 1e-2 * start_residual
+    if window.trajectory is not None:  # per window: the network's own accepted steps
+        samples = [(t, np.linalg.norm(v - window.v_opt))
+                   for t, v in zip(window.trajectory.t, window.trajectory.v, strict=True)]
     times, lyapunov = np.array(samples).T
-    assert len(times) > 1000
+    assert len(times) > 50
     # ‖v − v*‖ (Theorem 3) decreases at every step until it reaches the integration error
     # floor; there it may grow by at most the local error the integrator allows (accuracy
     # 1e-6, absolute for these states of magnitude < 1).
@@ -236,7 +247,7 @@ def test_active_bound_holds_on_the_optimum_and_on_the_output():
 def test_converged_network_is_held_still_and_its_gap_bound_holds():
     """freeze_tolerance: the network freezes once its gap is <= 1e-4 (not before 0.5 s) and
     v̇ = 0 from then on; the residual bound of gap_bound is >= the true gap."""
-    config = ReshapingConfig(delta=0.2, relatch_interval=100.0)  # one 2 s window
+    config = ReshapingConfig(delta=0.2, relatch_interval=100.0, **INLINE)  # one 2 s window
     t_i = 0.3
     simulator, reshaper = _build(config, [0.0, t_i, 100.0],
                                  [[0.0, 0.0], [10.0, -6.0], [10.0, -6.0]], accuracy=1e-6)
@@ -271,3 +282,68 @@ def test_onset_policy_latches_once_per_push():
         if window.active:
             starts.add(round(window.t_i, 6))
     assert starts == {0.3, 3.5}
+
+
+def test_reference_derivatives_are_the_derivatives_of_the_reference():
+    """ẋ_d, ẍ_d against central differences in time of x_d, ẋ_d while the network moves
+    (per window the outputs depend on time and the latched window only)."""
+    t_i = 0.3
+    simulator, reshaper = _build(ReshapingConfig(relatch_interval=100.0),
+                                 [0.0, t_i, 100.0], [[0.0, 0.0], [10.0, -6.0], [10.0, -6.0]])
+    simulator.AdvanceTo(t_i + 1e-6)
+    root = simulator.get_mutable_context()
+    ctx = reshaper.GetMyContextFromRoot(root)
+    knots = t_i + reshaper.latched_window(ctx).trajectory.t
+    port = reshaper.GetOutputPort("desired")
+
+    def desired(t):
+        root.SetTime(t)
+        return port.Eval(ctx).reshape(3, 2).copy()
+
+    moving = 0.0
+    # Inside the network's transient (between two of its steps, where ẍ_d is smooth) and later.
+    for k in (20, 40, 60, 80):
+        t = 0.5 * (knots[k] + knots[k + 1])
+        h = 1e-3 * (knots[k + 1] - knots[k])
+        x = desired(t)
+        fd1 = (desired(t + h)[0] - desired(t - h)[0]) / (2 * h)
+        fd2 = (desired(t + h)[1] - desired(t - h)[1]) / (2 * h)
+        root.SetTime(t)
+        np.testing.assert_allclose(x[1], fd1, rtol=1e-5, atol=1e-8)
+        np.testing.assert_allclose(x[2], fd2, rtol=1e-4, atol=1e-6)
+        held = reshaper._bezier.evaluate(reshaper._deformation_points(reshaper.pdnn_state(ctx),
+                                         reshaper.latched_window(ctx)), t_i, 1.0, t)
+        moving = max(moving, np.abs(x[2] - DESIRED(t)[2] - held[2]).max())
+    assert moving > 1e-3  # the network's own rate is part of ẍ_d (fixed points would miss it)
+    for t in (t_i + 0.5, t_i + 0.9):
+        x = desired(t)
+        h = 1e-5
+        np.testing.assert_allclose(x[1], (desired(t + h)[0] - desired(t - h)[0]) / (2 * h),
+                                   rtol=1e-5, atol=1e-8)
+
+
+def test_per_window_and_inline_networks_give_the_same_reference():
+    """The same push, the network inline (runge_kutta3 at accuracy 1e-8, every mode resolved)
+    and per window (radau3 at 1e-4 and 1e-6), settling time 0.4 s: x_d, ẋ_d, ẍ_d agree through
+    the transient, and closer at the tighter accuracy."""
+    t_i = 0.3
+    times = (t_i + 0.01, t_i + 0.1, t_i + 0.3, t_i + 0.7)
+
+    def run(accuracy, **mode):
+        simulator, reshaper = _build(
+            ReshapingConfig(relatch_interval=100.0, settling_time=0.4, freeze_tolerance=0.0,
+                            **mode), [0.0, t_i, 100.0], [[0.0, 0.0], [10.0, -6.0], [10.0, -6.0]],
+            accuracy=accuracy)
+        out = []
+        for t in times:
+            simulator.AdvanceTo(t)
+            out.append(np.array([_outputs(simulator, reshaper)[name]
+                                 for name in ("x_d", "xdot_d", "xddot_d")]))
+        return np.array(out)
+
+    reference = run(1e-8, pdnn_integration="inline")
+    errors = {accuracy: np.abs(run(1e-6, pdnn_accuracy=accuracy) - reference).max(axis=(0, 2))
+              for accuracy in (1e-4, 1e-6)}
+    np.testing.assert_array_less(errors[1e-4], [1e-6, 1e-4, 1e-2])  # m, m/s, m/s²
+    np.testing.assert_array_less(errors[1e-6], [1e-8, 1e-6, 1e-3])
+    assert np.all(errors[1e-6] < errors[1e-4])

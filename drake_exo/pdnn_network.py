@@ -1,0 +1,184 @@
+"""The LVI-PDNN (27) as a Drake system of its own, and its integration through one window.
+
+Inside a window nothing enters the network: F̂_h, μ and the bounds are latched at t_i by (11).
+So the network is an autonomous ODE there, and its trajectory through the window can be
+integrated once, at the latch, by a `Simulator` of its own (DESIGN §3). The closed loop then
+carries no PDNN state and does not pay the network's stiffness (fastest rate ≈ 2.8·10⁵ s⁻¹ at
+the default 0.02 s settling time).
+
+- `PdnnNetwork`: continuous state v, both task axes as rows, stored × ``STATE_SCALE``; the
+  window's μ, v⁻ and v⁺ (22) are numeric parameters; λ and H are fixed at construction.
+- `WindowIntegrator`: simulates a `PdnnNetwork` through a window with an implicit,
+  error-controlled integrator and returns a `PdnnTrajectory`, the natural cubic spline
+  through the accepted steps: a C² trajectory (so the reference built on it is C² inside the
+  window) true to the integrator's accuracy. Measured against the exact solution of one
+  window (no bound active, where (27) is linear), radau3 at 1e-4: the spline's largest error is
+  4.3e-7 m (1.4e-5 of the deformation); a Hermite interpolant with the field (27) as slopes
+  was worse, 5.5e-5 m: the implicit integrator steps over the fastest modes (h ρ_max up to
+  10⁵), and the field at a state that is off by its local error amplifies that error by ρ_max.
+  (Drake's dense output was not used: with radau3 or implicit_euler at these rates
+  `StartDenseIntegration` aborted in `PiecewisePolynomial::ConcatenateInTime`, DESIGN §6.)
+
+The default integrator, radau3 at accuracy 1e-4, was chosen by measurement on one window
+(N = 11, both axes, settling time 0.02 s; README "Performance"): radau3 95 steps / 1,620 field
+evaluations, radau1 379 / 3,045, implicit_euler 313 / 6,690, runge_kutta3 113,257 steps.
+"""
+
+import dataclasses
+
+import numpy as np
+import scipy.interpolate
+from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from drake_exo.reshaping_qp import ScaledReshapingQp
+
+__all__ = [
+    "STATE_SCALE",
+    "PdnnNetwork",
+    "PdnnTrajectory",
+    "WindowIntegrator",
+    "pdnn_field_rate_rows",
+    "pdnn_field_rows",
+]
+
+#: The continuous state holds v × STATE_SCALE. Drake's error control is absolute for states
+#: below 1 in magnitude, and the deformations are ~1e-2 m: unscaled, the PDNN would be
+#: resolved to ~accuracy / 1e-2 relative (measured on the inline network at accuracy 1e-4:
+#: a full window's final gap 8.3e-4 unscaled, 9.5e-5 with ×100).
+STATE_SCALE = 100.0
+
+
+def pdnn_field_rows(v: np.ndarray, I_minus_Ht: np.ndarray, lam_I_plus_H: np.ndarray,
+                    mu: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """v̇ = λ(I + Hᵀ)(P_Ω(v − (Hv + μ)) − v) (27), for axes as rows of ``v`` (..., n).
+
+    In row form v − Hv is v(I − Hᵀ) and (I + Hᵀ)e is e(I + H): pass ``I_minus_Ht`` = I − Hᵀ
+    and ``lam_I_plus_H`` = λ(I + H). ``v`` may carry leading axes (samples × axes × n).
+    """
+    e = np.minimum(np.maximum(v @ I_minus_Ht - mu, lower), upper) - v
+    return e @ lam_I_plus_H
+
+
+def pdnn_field_rate_rows(v: np.ndarray, vdot: np.ndarray, I_minus_Ht: np.ndarray,
+                         lam_I_plus_H: np.ndarray, mu: np.ndarray, lower: np.ndarray,
+                         upper: np.ndarray) -> np.ndarray:
+    """v̈ = J(v) v̇ for the field (27): the projection is the identity where v − (Hv + μ) is
+    inside Ω and constant where it is clipped, so J v̇ = λ(I + Hᵀ)(D(I − H) − I) v̇ with D the
+    diagonal of unclipped entries (row form as in `pdnn_field_rows`)."""
+    w = v @ I_minus_Ht - mu
+    inside = (w > lower) & (w < upper)
+    return (np.where(inside, vdot @ I_minus_Ht, 0.0) - vdot) @ lam_I_plus_H
+
+
+@dataclasses.dataclass(frozen=True)
+class PdnnTrajectory:
+    """v(t) of one window: the natural cubic spline through the integrator's accepted steps
+    (times ``t`` [s since the latch], shape (K,); values ``v``, shape (K, 2, n)), held at the
+    last value past the last step. ``coefficients`` (4, K − 1, 2, n) are the spline's
+    per-step polynomial coefficients, highest power first (scipy's ``CubicSpline.c``)."""
+
+    t: np.ndarray
+    v: np.ndarray
+    coefficients: np.ndarray
+
+    @classmethod
+    def through(cls, t: np.ndarray, v: np.ndarray) -> "PdnnTrajectory":
+        """The spline through samples ``v`` (K, 2, n) at times ``t`` (K,)."""
+        spline = scipy.interpolate.CubicSpline(t, v, axis=0, bc_type="natural")
+        return cls(t=t, v=v, coefficients=spline.c)
+
+    def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(v, v̇, v̈) at time t [s since the latch], (2, n) each."""
+        times = self.t
+        if t >= times[-1]:
+            last = self.v[-1]
+            return last, np.zeros_like(last), np.zeros_like(last)
+        k = max(int(np.searchsorted(times, t, side="right")) - 1, 0)
+        c3, c2, c1, c0 = self.coefficients[:, k]
+        s = t - times[k]
+        return (((c3 * s + c2) * s + c1) * s + c0, (3.0 * c3 * s + 2.0 * c2) * s + c1,
+                6.0 * c3 * s + 2.0 * c2)
+
+
+class PdnnNetwork(LeafSystem):
+    """The LVI-PDNN (27) for both task axes: state v (2 (N + 4), stored × ``STATE_SCALE``),
+    numeric parameters [μ; v⁻; v⁺] (3 × 2 (N + 4), per axis rows, unscaled)."""
+
+    def __init__(self, qp: ScaledReshapingQp, lam: float):
+        LeafSystem.__init__(self)
+        n = qp.n + qp.m
+        self._n = n
+        self._I_minus_Ht = np.eye(n) - qp.H.T
+        self._lam_I_plus_H = lam * (np.eye(n) + qp.H)
+        self.DeclareContinuousState(2 * n)
+        self._parameters = self.DeclareNumericParameter(BasicVector(np.zeros(6 * n)))
+
+    def set_window(self, context, mu: np.ndarray, lower: np.ndarray, upper: np.ndarray
+                   ) -> None:
+        """Latches a window's μ, v⁻, v⁺ (each (2, N + 4)) into ``context``."""
+        context.get_mutable_numeric_parameter(self._parameters).SetFromVector(
+            np.concatenate([mu.ravel(), lower.ravel(), upper.ravel()]))
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        n2 = 2 * self._n
+        p = context.get_numeric_parameter(self._parameters).get_value()
+        # The state is v × S, so v̇ × S = field(v × S) with μ and the bounds scaled by S too;
+        # scaling the parameters here keeps them in metres for the caller.
+        v = context.get_continuous_state_vector().get_value().reshape(2, self._n)
+        shape = (2, self._n)
+        out = pdnn_field_rows(v, self._I_minus_Ht, self._lam_I_plus_H,
+                              STATE_SCALE * p[:n2].reshape(shape),
+                              STATE_SCALE * p[n2:2 * n2].reshape(shape),
+                              STATE_SCALE * p[2 * n2:].reshape(shape))
+        derivatives.get_mutable_vector().SetFromVector(out.ravel())
+
+
+class WindowIntegrator:
+    """Integrates a `PdnnNetwork` through one window in its own `Simulator`.
+
+    The Simulator and its Context are scratch space reused across windows, like a solver's
+    workspace; the result of each call lives in the caller's window (abstract state).
+    """
+
+    def __init__(self, qp: ScaledReshapingQp, lam: float, integrator: str = "radau3",
+                 accuracy: float = 1e-4):
+        self.network = PdnnNetwork(qp, lam)
+        self._n = qp.n + qp.m
+        self._simulator = Simulator(self.network)
+        self._context = self._simulator.get_mutable_context()
+        ResetIntegratorFromFlags(self._simulator, integrator, 0.1)
+        self._simulator.get_mutable_integrator().set_target_accuracy(accuracy)
+        self._samples: list[tuple[float, np.ndarray]] = []
+        self._simulator.set_monitor(self._record)
+        self.integrator_name, self.accuracy = integrator, accuracy
+        #: Steps and field evaluations of the last call (benchmarks).
+        self.last_steps = self.last_evaluations = 0
+
+    def _record(self, context):
+        self._samples.append((context.get_time(),
+                              context.get_continuous_state_vector().CopyToVector()))
+
+    def integrate(self, duration: float, mu: np.ndarray, lower: np.ndarray,
+                  upper: np.ndarray, v0: np.ndarray | None = None) -> PdnnTrajectory:
+        """v(τ) for τ ∈ [0, duration] [s] from ``v0`` (default 0: no deformation, zero duals)
+        under the window's μ, v⁻, v⁺ (each (2, N + 4)); τ is time since the latch."""
+        context = self._context
+        context.SetTime(0.0)
+        start = np.zeros(2 * self._n) if v0 is None else STATE_SCALE * np.ravel(v0)
+        context.SetContinuousState(start)
+        self.network.set_window(context, mu, lower, upper)
+        self._samples = []
+        self._simulator.Initialize()
+        integrator = self._simulator.get_mutable_integrator()
+        integrator.ResetStatistics()
+        self._simulator.AdvanceTo(duration)
+        self.last_steps = integrator.get_num_steps_taken()
+        self.last_evaluations = integrator.get_num_derivative_evaluations()
+        times = np.array([s[0] for s in self._samples])
+        values = np.array([s[1] for s in self._samples]).reshape(-1, 2, self._n)
+        values *= 1.0 / STATE_SCALE
+        # Initialize and a zero-length step may record one time twice: keep the last sample.
+        keep = np.append(np.diff(times) > 0.0, True)
+        times, values = times[keep], values[keep]
+        return PdnnTrajectory.through(times, values)

@@ -1,0 +1,132 @@
+"""PdnnNetwork and WindowIntegrator: one window of (27) against independent solutions."""
+
+import numpy as np
+import pytest
+import scipy.integrate
+import scipy.linalg
+
+from drake_exo import reshaping_qp as rq
+from drake_exo.pdnn_network import (
+    WindowIntegrator,
+    pdnn_field_rate_rows,
+    pdnn_field_rows,
+)
+
+N = 11
+QP = rq.ScaledReshapingQp(N, 1.5e-4)
+LAM = QP.lambda_for(0.02)
+X_D = np.stack([np.linspace(0.30, 0.36, N), np.linspace(-0.40, -0.33, N)])
+
+
+def _window(f_h, upper_x=0.50):
+    mu = np.stack([QP.mu(f) for f in f_h])
+    bounds = [QP.bounds(X_D[0], 0.10, upper_x), QP.bounds(X_D[1], -0.50, -0.10)]
+    return mu, np.stack([b[0] for b in bounds]), np.stack([b[1] for b in bounds])
+
+
+@pytest.fixture(scope="module")
+def free_window():
+    """A window with no bound active, integrated at the default radau3 / 1e-4."""
+    mu, lower, upper = _window([10.0, -6.0])
+    integrator = WindowIntegrator(QP, LAM)
+    return integrator.integrate(1.0, mu, lower, upper), mu, integrator
+
+
+def test_trajectory_matches_the_matrix_exponential_to_the_accuracy(free_window):
+    """No bound active, (27) is linear: v(t) = v* + exp(−λ(I + Hᵀ)H t)(v(0) − v*)."""
+    trajectory, mu, integrator = free_window
+    v_star = np.stack([QP.kkt_solve(m) for m in mu])
+    A = -LAM * (np.eye(N + 4) + QP.H.T) @ QP.H
+    scale = np.abs(v_star[:, :N]).max()
+    worst = 0.0
+    for t in np.concatenate([np.linspace(0.0, 0.06, 601), np.linspace(0.06, 1.0, 50)]):
+        exact = v_star - (scipy.linalg.expm(A * t) @ v_star.T).T
+        worst = max(worst, np.abs(trajectory.evaluate(t)[0][:, :N] - exact[:, :N]).max())
+    # Relative to the largest deformation; the state is resolved to ~accuracy (1e-4).
+    assert worst / scale <= 5e-4
+    # The integrator, not the interpolation, sets the error: a tenfold tighter accuracy
+    # brings the interpolant tenfold closer.
+    tight = WindowIntegrator(QP, LAM, accuracy=1e-6).integrate(1.0, mu, *_window([10.0, -6.0])[1:])
+    worst_tight = max(np.abs(tight.evaluate(t)[0][:, :N] - (
+        v_star - (scipy.linalg.expm(A * t) @ v_star.T).T)[:, :N]).max()
+        for t in np.linspace(0.0, 0.06, 301))
+    assert worst_tight < 0.1 * worst
+    # Settling as specified: 2 % by 0.02 s, 1e-4 by 0.05 s (gap of the primal waypoints).
+    def gap(t):
+        return np.linalg.norm(trajectory.evaluate(t)[0][:, :N] - v_star[:, :N]) / np.linalg.norm(
+            v_star[:, :N])
+    assert gap(0.0) == pytest.approx(1.0)
+    assert gap(0.02) <= 0.02 and gap(0.05) <= 1e-4
+    assert integrator.last_steps < 500
+
+
+def test_trajectory_with_an_active_bound_matches_lsoda_and_stays_in_the_box():
+    upper_x = X_D[0].max() + 0.01  # a 10 N push wants ~3 cm: the bound ξ⁺ binds
+    mu, lower, upper = _window([10.0, -6.0], upper_x)
+    trajectory = WindowIntegrator(QP, LAM).integrate(1.0, mu, lower, upper)
+
+    def field(_, v):
+        return pdnn_field_rows(v.reshape(2, -1), np.eye(N + 4) - QP.H.T,
+                               LAM * (np.eye(N + 4) + QP.H), mu, lower, upper).ravel()
+
+    times = np.linspace(0.0, 0.2, 201)
+    sol = scipy.integrate.solve_ivp(field, (0.0, 0.2), np.zeros(2 * (N + 4)), t_eval=times,
+                                    method="LSODA", rtol=1e-10, atol=1e-14)
+    reference = sol.y.T.reshape(-1, 2, N + 4)
+    ours = np.array([trajectory.evaluate(t)[0] for t in times])
+    scale = np.abs(reference[-1, :, :N]).max()
+    assert np.abs(ours[:, :, :N] - reference[:, :, :N]).max() / scale <= 1e-3
+    # The equilibrium is the bounded QP's optimum (an off-the-shelf solver).
+    solver = rq.QpSolver(N, QP.alpha, "clarabel")
+    solver.update(X_D[0], 10.0, 0.10, upper_x)
+    np.testing.assert_allclose(X_D[0] + trajectory.evaluate(1.0)[0][0, :N], solver.solve(),
+                               atol=1e-6)
+
+
+def test_interpolant_passes_through_the_steps_and_is_c2(free_window):
+    """The spline equals the integrator's accepted states at its knots, and v, v̇, v̈ are
+    continuous across them (so is the reference built on it); past the end it holds still."""
+    trajectory = free_window[0]
+    for k in (1, 10, 40, len(trajectory.t) - 2):
+        t = trajectory.t[k]
+        np.testing.assert_allclose(trajectory.evaluate(t)[0], trajectory.v[k], rtol=0,
+                                   atol=1e-15)
+        h = 1e-9 * (trajectory.t[k + 1] - trajectory.t[k - 1])
+        for left, right in zip(trajectory.evaluate(t - h), trajectory.evaluate(t + h),
+                               strict=True):
+            np.testing.assert_allclose(left, right, rtol=1e-5, atol=1e-9 * np.abs(left).max())
+    v, vdot, vddot = trajectory.evaluate(trajectory.t[-1] + 1.0)
+    np.testing.assert_array_equal(v, trajectory.v[-1])
+    assert not vdot.any() and not vddot.any()
+
+
+def test_interpolant_rate_is_the_field_once_the_fast_modes_have_decayed(free_window):
+    """v̇ of the interpolant against the field (27) at the interpolated state, after the first
+    millisecond (the fastest modes, ρ_max ≈ 2.8e5 1/s, are stepped over, not resolved)."""
+    trajectory = free_window[0]
+    mu, lower, upper = _window([10.0, -6.0])
+    args = (np.eye(N + 4) - QP.H.T, LAM * (np.eye(N + 4) + QP.H), mu, lower, upper)
+    peak = np.abs(pdnn_field_rows(np.zeros((2, N + 4)), *args)[:, :N]).max()
+    for t in (1e-3, 3e-3, 1e-2, 2e-2, 4e-2):
+        v, vdot, _ = trajectory.evaluate(t)
+        field = pdnn_field_rows(v, *args)
+        np.testing.assert_allclose(vdot[:, :N], field[:, :N], rtol=0, atol=2e-2 * peak)
+
+
+def test_field_rate_is_the_field_jacobian_along_the_field():
+    """v̈ = J(v) v̇ against central differences of the field along v̇."""
+    mu, lower, upper = _window([10.0, -6.0], X_D[0].max() + 0.01)
+    args = (np.eye(N + 4) - QP.H.T, LAM * (np.eye(N + 4) + QP.H), mu, lower, upper)
+    rng = np.random.default_rng(0)
+    clipped = 0
+    for _ in range(20):
+        v = rng.normal(scale=0.02, size=(2, N + 4))
+        vdot = pdnn_field_rows(v, *args)
+        h = 1e-7 / np.abs(vdot).max()
+        fd = (pdnn_field_rows(v + h * vdot, *args) - pdnn_field_rows(v - h * vdot, *args)) / (
+            2 * h)
+        w = v @ args[0] - mu
+        clipped += np.count_nonzero((w <= lower) | (w >= upper))
+        np.testing.assert_allclose(pdnn_field_rate_rows(v, vdot, *args), fd,
+                                   rtol=1e-5, atol=1e-6 * np.abs(fd).max())
+    assert clipped > 0  # the projection's clipped branch was exercised
