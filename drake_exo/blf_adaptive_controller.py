@@ -385,8 +385,11 @@ class BLFAdaptiveController(LeafSystem):
         self._leak = np.concatenate([
             np.broadcast_to(-(self._gains[k[2:]][0] * self._gains[k[2:]][1]),
                             shapes[k]).ravel() for k in weights])
-        self._W_ref_flat = (None if c.leakage_target != "initial"
+        self._W_ref_flat = (np.zeros(self._n_weights) if c.leakage_target != "initial"
                             else x0[:self._n_weights].copy())
+        #: Γ per column of Ŵ_D, Ŵ_C, Ŵ_G, Ŵ_d for blf.adapt_all.
+        self._law_gains = tuple(self._gains[k][0] for k in "DCGd")
+        self._zeros = np.zeros(_N)
         self._sign_width = float(c.sign_width)
         self._neg_limits = -self.effort_limits
         self._use_observer = bool(c.observer)
@@ -395,7 +398,6 @@ class BLFAdaptiveController(LeafSystem):
         self._blocks = tuple((self.state_slices[k], shapes[k]) for k in weights)
         self._sl_z, self._sl_v, self._sl_u = (self.state_slices[k]
                                               for k in ("z_hat", "v_f", "u_f"))
-        self._gain_list = tuple(self._gains[k] for k in "DCGd")
 
         state_index = self.DeclareContinuousState(BasicVector(x0))
         self._state_port = self.DeclareVectorInputPort("state", 2 * _N)
@@ -471,24 +473,22 @@ class BLFAdaptiveController(LeafSystem):
 
     def DoCalcTimeDerivatives(self, context, derivatives) -> None:
         v = self._cache.Eval(context)
-        sl, x, z2 = self.state_slices, v.x, v.z2
-        (g_D, _), (g_C, _), (g_G, _), (g_d, _) = self._gain_list
-        (sl_D, sh_D), (sl_C, sh_C), (sl_G, sh_G), (sl_d, sh_d) = self._blocks
+        x = v.x
         out = derivatives.get_mutable_vector().get_mutable_value()
         nw = self._n_weights
-        blocks = [
-            (sl_D.start, sh_D, v.S_DG, g_D * np.multiply.outer(z2, v.alpha1dot).ravel()),
-            (sl_C.start, sh_C, v.S_C, g_C * np.multiply.outer(z2, v.alpha1).ravel()),
-            (sl_G.start, sh_G, v.S_DG, g_G * z2)]
         if self._use_observer:
             f_dis = self._f_dis.Eval(context) if self.oracle else v.residual
-            blocks.append((sl_d.start, sh_d, v.S_d, g_d * (self.K_d * (v.f_hat - f_dis))))
-        blf.adapt_all(out[:nw], x[:nw], self._W_ref_flat, self._leak, blocks)  # (45)-(48)
+            Kd_f_tilde = self.K_d * (v.f_hat - f_dis)
+        else:
+            Kd_f_tilde = self._zeros
+        blf.adapt_all(out[:nw], x[:nw], self._W_ref_flat, self._leak, v.S_DG, v.S_C, v.S_DG,
+                      v.S_d, v.z2, v.alpha1, v.alpha1dot, Kd_f_tilde,
+                      *self._law_gains)  # (45)-(48)
         if self._use_observer:
             out[self._sl_z] = blf.observer_derivative(x[self._sl_z], v.qdot, v.Wd_S,
                                                       self.K_d)  # (44)
         else:
-            out[sl["W_d"]] = 0.0
+            out[self.state_slices["W_d"]] = 0.0
             out[self._sl_z] = 0.0
         out[self._sl_v] = v.qdd_f
         out[self._sl_u] = (v.tau_applied + v.tau_e - x[self._sl_u]) * (1.0 / self.T_f)

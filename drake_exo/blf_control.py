@@ -27,6 +27,7 @@ consistent form: ẑ is the state, f̂ = ẑ − K_d q̇.
 import math
 
 import numpy as np
+from numba import njit
 
 __all__ = [
     "BARRIER_CAP",
@@ -132,42 +133,43 @@ def control_law(z1: np.ndarray, z2: np.ndarray, k_d: float, K2: np.ndarray, Kr: 
                           f_hat, tau_e, sign_width)
 
 
+@njit(cache=True)
 def control_torque(z1: np.ndarray, z2: np.ndarray, csc2: float, K2: np.ndarray,
                    Kr: np.ndarray, M_hat: np.ndarray, C_hat: np.ndarray, G_hat: np.ndarray,
                    alpha1: np.ndarray, alpha1dot: np.ndarray, f_hat: np.ndarray,
                    tau_e: np.ndarray, sign_width: float) -> np.ndarray:
-    """τ of (43) given csc²(u) (see ``tracking_terms``), otherwise as ``control_law``."""
-    tau = M_hat @ alpha1dot
-    tau += C_hat @ alpha1
-    tau += (G_hat + f_hat - tau_e) - (csc2 * z1 + K2 * z2 + Kr * smooth_sign(z2, sign_width))
-    return tau
+    """τ of (43) given csc²(u) (see ``tracking_terms``), otherwise as ``control_law``
+    (compiled: evaluated at every derivative evaluation)."""
+    sign = np.tanh(z2 / sign_width) if sign_width > 0 else np.sign(z2)
+    return (M_hat @ alpha1dot + C_hat @ alpha1 + (G_hat + f_hat - tau_e)
+            - (csc2 * z1 + K2 * z2 + Kr * sign))
 
 
+@njit(cache=True)
 def tracking_terms(q: np.ndarray, qdot: np.ndarray, q_r: np.ndarray, qdot_r: np.ndarray,
                    qddot_r: np.ndarray, k_d: float, K1: np.ndarray):
     """(z1, ż1, α1, α̇1, z2, csc²(u)) of (30), (31), (35), (36) and (43) in one pass.
 
     The same values as ``virtual_control``, ``virtual_control_derivative`` and the csc² of
-    ``control_law`` (tests compare them), with one sine and cosine of u for all, in scalar
-    arithmetic per joint (the controller evaluates this at every derivative evaluation,
-    where numpy's per-call cost on 2-vectors would dominate).
+    ``control_law`` (tests compare them), with one sine and cosine of u for all. Compiled
+    (numba): the controller evaluates it at every derivative evaluation of the diagram.
     """
-    z1 = [a - b for a, b in zip(q.tolist(), q_r.tolist(), strict=True)]            # (30)
-    z1dot = [a - b for a, b in zip(qdot.tolist(), qdot_r.tolist(), strict=True)]
+    n = q.shape[0]
+    z1 = q - q_r                                                                    # (30)
+    z1dot = qdot - qdot_r
     kd2 = k_d * k_d
-    s = min(sum(z * z for z in z1) / kd2, BARRIER_CAP)
+    s = min(np.dot(z1, z1) / kd2, BARRIER_CAP)
     u = 0.5 * math.pi * (1.0 - s)
     su, cu = math.sin(u), math.cos(u)
     su2 = su * su
-    udot = -math.pi * sum(a * b for a, b in zip(z1, z1dot, strict=True)) / kd2
-    c = 2.0 * su * cu * udot
-    K1 = K1.tolist()
-    alpha1 = [r - su2 * k * z for r, k, z in zip(qdot_r.tolist(), K1, z1, strict=True)]  # (35)
-    alpha1dot = [r - su2 * k * zd - c * k * z for r, k, zd, z in
-                 zip(qddot_r.tolist(), K1, z1dot, z1, strict=True)]
-    z2 = [v - a for v, a in zip(qdot.tolist(), alpha1, strict=True)]                 # (31)
-    return (np.array(z1), np.array(z1dot), np.array(alpha1), np.array(alpha1dot),
-            np.array(z2), 1.0 / su2)
+    c = 2.0 * su * cu * (-math.pi * np.dot(z1, z1dot) / kd2)    # 2 sin u cos u u̇
+    alpha1 = np.empty(n)
+    alpha1dot = np.empty(n)
+    for i in range(n):
+        alpha1[i] = qdot_r[i] - su2 * K1[i] * z1[i]                                 # (35)
+        alpha1dot[i] = qddot_r[i] - su2 * K1[i] * z1dot[i] - c * K1[i] * z1[i]
+    z2 = qdot - alpha1                                                              # (31)
+    return z1, z1dot, alpha1, alpha1dot, z2, 1.0 / su2
 
 
 def observer_output(z_hat: np.ndarray, qdot: np.ndarray, K_d: np.ndarray) -> np.ndarray:
@@ -223,23 +225,39 @@ def adapt_d(S_d: np.ndarray, f_tilde: np.ndarray, W_d: np.ndarray, K_d: np.ndarr
     return _law(S_d, K_d * f_tilde, W_d, Gamma, theta, W_ref)
 
 
-def adapt_all(out: np.ndarray, W: np.ndarray, W_ref: np.ndarray | None, leak: np.ndarray,
-              blocks) -> np.ndarray:
-    """(45)-(48) for every network at once, on the flat weight vector ``W`` (the column
-    layouts of the module docstring, concatenated), written into ``out`` (same shape).
+@njit(cache=True)
+def adapt_all(out: np.ndarray, W: np.ndarray, W_ref: np.ndarray, leak: np.ndarray,
+              S_D: np.ndarray, S_C: np.ndarray, S_G: np.ndarray, S_d: np.ndarray,
+              z2: np.ndarray, alpha1: np.ndarray, alpha1dot: np.ndarray, Kd_f_tilde: np.ndarray,
+              Gamma_D: np.ndarray, Gamma_C: np.ndarray, Gamma_G: np.ndarray,
+              Gamma_d: np.ndarray) -> np.ndarray:
+    """(45)-(48) for every network at once on the flat weight vector ``W`` = [Ŵ_D | Ŵ_C |
+    Ŵ_G | Ŵ_d] (the column layouts of the module docstring, row-major), written into ``out``.
 
-    ``leak`` holds −Γθ per entry (the σ-modification terms); ``blocks`` is a sequence of
-    (start, (l, k), S, g) with S the features (l,) and g = Γ ∘ v per column (k,), v being
-    z2 ⊗ α̇1 (45), z2 ⊗ α1 (46), z2 (47) or K_d f̃ (48). Equals the adapt_* functions on
-    each block (tests compare them).
+    ``leak`` holds −Γθ per entry (the σ-modification terms), ``W_ref`` their target (zeros
+    for the paper's laws); ``Gamma_*`` are Γ per column ((n·n,) for D and C, (n,) for G and
+    d); ``Kd_f_tilde`` is K_d f̃ of (48). Equals the adapt_* functions block by block (tests
+    compare them). Compiled: ~1,500 entries at every derivative evaluation.
     """
-    # The products S gᵀ go into one buffer first: one subtraction over all weights instead of
-    # a temporary and an in-place update per block (entries of no block get the leak only).
-    products = np.zeros_like(out)
-    for start, shape, S, g in blocks:
-        np.multiply.outer(S, g, out=products[start:start + shape[0] * shape[1]].reshape(shape))
-    np.multiply(W if W_ref is None else W - W_ref, leak, out=out)
-    np.subtract(out, products, out=out)
+    n = z2.shape[0]
+    nn = n * n
+    for e in range(W.shape[0]):
+        out[e] = (W[e] - W_ref[e]) * leak[e]
+    start = 0
+    for S, v in ((S_D, alpha1dot), (S_C, alpha1)):          # (45), (46): S (z2 ⊗ v)ᵀ
+        Gamma = Gamma_D if start == 0 else Gamma_C
+        for r in range(S.shape[0]):
+            base = start + r * nn
+            for i in range(n):
+                for k in range(n):
+                    out[base + i * n + k] -= S[r] * Gamma[i * n + k] * z2[i] * v[k]
+        start += S.shape[0] * nn
+    for S, v, Gamma in ((S_G, z2, Gamma_G), (S_d, Kd_f_tilde, Gamma_d)):  # (47), (48)
+        for r in range(S.shape[0]):
+            base = start + r * n
+            for i in range(n):
+                out[base + i] -= S[r] * Gamma[i] * v[i]
+        start += S.shape[0] * n
     return out
 
 

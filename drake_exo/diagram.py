@@ -1,20 +1,24 @@
 """The one place that wires Fig. 2: ``build_diagram(scenario)``.
 
-The top level mirrors the paper's block diagram:
+One flat diagram of leaf systems, grouped by the paper's block diagram (``BLOCKS``):
 
     human ──F_h──▶ exoskeleton ◀──τ── inner_loop ◀──q_r*── outer_loop ◀──F_measured── human
       ▲                 │  ▲
       └──── state ──────┘  └── f_dis ── disturbance
 
-* ``human``: the force source (scripted, virtual human or replay) and the force sensor;
-  it outputs the true force (which acts on the plant) and the measured one (which is all the
-  controller and the reshaper see).
+* ``human``: the force source (scripted, virtual human or replay) and the force sensor; the
+  true force acts on the plant, the measured one is all the controller and the reshaper see.
 * ``outer_loop``: the outer-loop decision of Fig. 2 — trajectory reshaper (QP (19)-(21) by
   the LVI-PDNN (27)), impedance model (8), task-to-joint inverse kinematics.
 * ``inner_loop``: the inner-loop control — τ_e = Jᵀ F_measured, the BLF adaptive controller
   (43)-(48) and the actuators' torque saturation.
 * ``exoskeleton``: the continuous MultibodyPlant (1) with the handle force and −f_dis applied.
 * ``disturbance``: f_dis of (1).
+
+The blocks are not nested subdiagrams: every level of nesting costs the integrator at each
+step (its continuous state becomes a vector of vectors), measured at 614 / 725 / 788 µs per
+runge_kutta3 step for 0 / 1 / 2 levels over this diagram's state sizes. The grouping is kept
+in ``BLOCKS`` and drawn as Graphviz clusters by `drake_exo.rendering`.
 """
 
 import dataclasses
@@ -38,8 +42,14 @@ from drake_exo.trajectory_reshaper import TrajectoryReshaper
 
 __all__ = ["BLOCKS", "ExoDiagram", "build_diagram"]
 
-#: The top-level blocks of Fig. 2, by system name.
-BLOCKS = ("human", "outer_loop", "inner_loop", "exoskeleton", "disturbance")
+#: The blocks of Fig. 2 and the names of the systems in each (rendered as clusters).
+BLOCKS = {
+    "human": ("human_force", "force_sensor"),
+    "outer_loop": ("trajectory_reshaper", "impedance_model", "joint_reference"),
+    "inner_loop": ("interaction_torque", "controller", "actuators"),
+    "exoskeleton": ("plant", "scene_graph", "handle_force", "minus_f_dis"),
+    "disturbance": ("disturbance",),
+}
 
 
 @dataclasses.dataclass
@@ -62,63 +72,6 @@ class ExoDiagram:
         return self.exo.plant
 
 
-def _build_exoskeleton(scenario: Scenario):
-    builder = DiagramBuilder()
-    exo = AddExoskeletonPlant(builder, scenario.subject, scenario.source)
-    plant = exo.plant
-    handle = builder.AddNamedSystem(
-        "handle_force", HandleForce(plant.GetBodyByName(HANDLE_BODY).index()))
-    builder.Connect(handle.get_output_port(), plant.get_applied_spatial_force_input_port())
-    # (1) has f_dis on the left-hand side: the plant receives −f_dis as applied force.
-    negate = builder.AddNamedSystem("minus_f_dis", Gain(-1.0, 2))
-    builder.Connect(negate.get_output_port(), plant.get_applied_generalized_force_input_port())
-    builder.ExportInput(plant.get_actuation_input_port(), "tau")
-    builder.ExportInput(handle.get_input_port(), "F_h")
-    builder.ExportInput(negate.get_input_port(), "f_dis")
-    builder.ExportOutput(plant.get_state_output_port(), "state")
-    diagram = builder.Build()
-    diagram.set_name("exoskeleton")
-    return diagram, exo
-
-
-def _build_human(scenario: Scenario, desired, kinematics):
-    builder = DiagramBuilder()
-    force = AddHumanForce(builder, scenario.human_force, desired, kinematics, scenario.seed,
-                          scenario.source)
-    if force.state_input is not None:
-        builder.ExportInput(force.state_input, "state")
-    builder.ExportOutput(force.F_true, "F_h")
-    builder.ExportOutput(force.F_measured, "F_measured")
-    diagram = builder.Build()
-    diagram.set_name("human")
-    return diagram
-
-
-def _build_outer_loop(scenario: Scenario, desired, kinematics):
-    builder = DiagramBuilder()
-    reshaper = builder.AddNamedSystem(
-        "trajectory_reshaper",
-        TrajectoryReshaper(scenario.reshaping, desired, scenario.duration, scenario.source))
-    impedance = builder.AddNamedSystem(
-        "impedance_model",
-        ImpedanceModel(scenario.impedance, desired(0.0)[0], scenario.source))
-    joints = builder.AddNamedSystem("joint_reference", JointReference(kinematics))
-    builder.Connect(reshaper.GetOutputPort("desired"), impedance.GetInputPort("desired"))
-    builder.Connect(impedance.GetOutputPort("reference"),
-                    joints.GetInputPort("task_reference"))
-    builder.ExportInput(reshaper.GetInputPort("F_h"), "F_measured")
-    builder.ConnectToSame(reshaper.GetInputPort("F_h"), impedance.GetInputPort("F_h"))
-    for name in ("x_d", "xdot_d", "residual", "gap", "latch_time"):
-        builder.ExportOutput(reshaper.GetOutputPort(name), name)
-    for name in ("x_r", "xdot_r"):
-        builder.ExportOutput(impedance.GetOutputPort(name), name)
-    for name in ("q_r", "qdot_r", "joint_reference"):
-        builder.ExportOutput(joints.GetOutputPort(name), name)
-    diagram = builder.Build()
-    diagram.set_name("outer_loop")
-    return diagram, reshaper, impedance
-
-
 def _nominal_plant(scenario: Scenario) -> ExoskeletonPlant:
     """The subject the controller assumes: the scenario's subject at its nominal mass
     (``mass_scale`` models a subject heavier or lighter than the controller believes)."""
@@ -126,85 +79,95 @@ def _nominal_plant(scenario: Scenario) -> ExoskeletonPlant:
     return AddExoskeletonPlant(DiagramBuilder(), nominal, scenario.source)
 
 
-def _build_inner_loop(scenario: Scenario, exo: ExoskeletonPlant, kinematics):
+def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = None
+                  ) -> ExoDiagram:
+    """Fig. 2 for ``scenario``: every system named, the useful ports exported by name.
+
+    Exported outputs: ``state`` ([q; q̇]), ``F_h`` (true force), ``F_measured``, ``x_d``,
+    ``xdot_d`` (reshaped), ``x_r``, ``xdot_r`` (compliant), ``q_r``, ``qdot_r``, ``tau``
+    (applied), ``tau_command``, ``tau_e``, ``f_dis``, ``diagnostics``, ``adaptive_state``
+    (the controller's weights and observer, layout ``controller.state_slices``),
+    ``residual`` and ``gap`` (PDNN), ``latch_time`` (t_i of the last latched window, −1
+    before the first).
+
+    ``log_periods`` (exported output name → period [s]) adds a VectorLogSink for each of
+    those outputs (``ExoDiagram.loggers``).
+    """
+    desired = DesiredTrajectory(scenario.desired_trajectory)
     builder = DiagramBuilder()
+
+    # exoskeleton: the plant (1); F_h at the handle, −f_dis as applied generalized force.
+    exo = AddExoskeletonPlant(builder, scenario.subject, scenario.source)
+    plant = exo.plant
+    kinematics = ArmKinematics(*exo.geometry.lengths)
+    q0 = kinematics.inverse(desired(0.0)[0])
+    handle = builder.AddNamedSystem(
+        "handle_force", HandleForce(plant.GetBodyByName(HANDLE_BODY).index()))
+    builder.Connect(handle.get_output_port(), plant.get_applied_spatial_force_input_port())
+    negate = builder.AddNamedSystem("minus_f_dis", Gain(-1.0, 2))
+    builder.Connect(negate.get_output_port(), plant.get_applied_generalized_force_input_port())
+    state = plant.get_state_output_port()
+
+    # human: force source and sensor.
+    force = AddHumanForce(builder, scenario.human_force, desired, kinematics, scenario.seed,
+                          scenario.source)
+    if force.state_input is not None:
+        builder.Connect(state, force.state_input)
+    builder.Connect(force.F_true, handle.GetInputPort("F_h"))
+
+    # outer_loop: reshaper (QP by the PDNN), impedance model (8), inverse kinematics.
+    reshaper = builder.AddNamedSystem(
+        "trajectory_reshaper",
+        TrajectoryReshaper(scenario.reshaping, desired, scenario.duration, scenario.source))
+    impedance = builder.AddNamedSystem(
+        "impedance_model",
+        ImpedanceModel(scenario.impedance, desired(0.0)[0], scenario.source))
+    joints = builder.AddNamedSystem("joint_reference", JointReference(kinematics))
+    builder.Connect(force.F_measured, reshaper.GetInputPort("F_h"))
+    builder.Connect(force.F_measured, impedance.GetInputPort("F_h"))
+    builder.Connect(reshaper.GetOutputPort("desired"), impedance.GetInputPort("desired"))
+    builder.Connect(impedance.GetOutputPort("reference"),
+                    joints.GetInputPort("task_reference"))
+
+    # inner_loop: τ_e = Jᵀ F_measured, the BLF adaptive controller, actuator saturation.
     interaction = builder.AddNamedSystem("interaction_torque", InteractionTorque(kinematics))
     controller = builder.AddNamedSystem(
         "controller",
         BLFAdaptiveController(scenario.controller, _nominal_plant(scenario), scenario.source))
     limits = exo.geometry.effort_limits
     actuators = builder.AddNamedSystem("actuators", Saturation(-limits, limits))
+    builder.Connect(state, interaction.GetInputPort("state"))
+    builder.Connect(force.F_measured, interaction.GetInputPort("F_measured"))
     builder.Connect(interaction.get_output_port(), controller.GetInputPort("tau_e"))
+    builder.Connect(state, controller.GetInputPort("state"))
+    builder.Connect(joints.GetOutputPort("joint_reference"),
+                    controller.GetInputPort("reference"))
     builder.Connect(controller.GetOutputPort("tau"), actuators.get_input_port())
-    builder.ExportInput(controller.GetInputPort("state"), "state")
-    builder.ConnectToSame(controller.GetInputPort("state"), interaction.GetInputPort("state"))
-    builder.ExportInput(controller.GetInputPort("reference"), "joint_reference")
-    builder.ExportInput(interaction.GetInputPort("F_measured"), "F_measured")
-    if controller.HasInputPort("f_dis"):
-        builder.ExportInput(controller.GetInputPort("f_dis"), "f_dis_oracle")
-    builder.ExportOutput(actuators.get_output_port(), "tau")
-    builder.ExportOutput(controller.GetOutputPort("tau"), "tau_command")
-    builder.ExportOutput(interaction.get_output_port(), "tau_e")
-    builder.ExportOutput(controller.GetOutputPort("diagnostics"), "diagnostics")
-    builder.ExportOutput(controller.GetOutputPort("adaptive_state"), "adaptive_state")
-    diagram = builder.Build()
-    diagram.set_name("inner_loop")
-    return diagram, controller
+    builder.Connect(actuators.get_output_port(), plant.get_actuation_input_port())
 
-
-def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = None
-                  ) -> ExoDiagram:
-    """Fig. 2 for ``scenario``: every system named, the useful ports exported by name.
-
-    Exported outputs: ``state`` ([q; q̇]), ``F_h`` (true force), ``F_measured``, ``x_d``,
-    ``xdot_d`` (reshaped), ``x_r`` (compliant), ``q_r``, ``qdot_r``, ``tau``, ``tau_command``,
-    ``tau_e``, ``f_dis``, ``diagnostics``, ``adaptive_state`` (the controller's weights and
-    observer, layout ``controller.state_slices``), ``residual`` and ``gap`` (PDNN),
-    ``latch_time`` (t_i of the last latched window, −1 before the first).
-
-    ``log_periods`` (exported output name → period [s]) adds a VectorLogSink for each of those
-    outputs inside the diagram itself (``ExoDiagram.loggers``): simulating the diagram
-    directly, rather than nested in another one with its loggers, saves the integrator one
-    level of nested state vectors at every step.
-    """
-    desired = DesiredTrajectory(scenario.desired_trajectory)
-    builder = DiagramBuilder()
-    exo_diagram, exo = _build_exoskeleton(scenario)
-    kinematics = ArmKinematics(*exo.geometry.lengths)
-    q0 = kinematics.inverse(desired(0.0)[0])
-    exoskeleton = builder.AddNamedSystem("exoskeleton", exo_diagram)
-    human = builder.AddNamedSystem("human", _build_human(scenario, desired, kinematics))
-    outer_diagram, reshaper, impedance = _build_outer_loop(scenario, desired, kinematics)
-    outer = builder.AddNamedSystem("outer_loop", outer_diagram)
-    inner_diagram, controller = _build_inner_loop(scenario, exo, kinematics)
-    inner = builder.AddNamedSystem("inner_loop", inner_diagram)
+    # disturbance: f_dis of (1).
     disturbance = builder.AddNamedSystem("disturbance", DisturbanceSource(scenario.disturbance))
-
-    state = exoskeleton.GetOutputPort("state")
-    if human.HasInputPort("state"):
-        builder.Connect(state, human.GetInputPort("state"))
-    builder.Connect(human.GetOutputPort("F_h"), exoskeleton.GetInputPort("F_h"))
-    builder.Connect(human.GetOutputPort("F_measured"), outer.GetInputPort("F_measured"))
-    builder.Connect(human.GetOutputPort("F_measured"), inner.GetInputPort("F_measured"))
-    builder.Connect(state, inner.GetInputPort("state"))
-    builder.Connect(outer.GetOutputPort("joint_reference"),
-                    inner.GetInputPort("joint_reference"))
-    builder.Connect(inner.GetOutputPort("tau"), exoskeleton.GetInputPort("tau"))
-    builder.Connect(disturbance.get_output_port(), exoskeleton.GetInputPort("f_dis"))
-    if inner.HasInputPort("f_dis_oracle"):
-        builder.Connect(disturbance.get_output_port(), inner.GetInputPort("f_dis_oracle"))
+    builder.Connect(disturbance.get_output_port(), negate.get_input_port())
+    if controller.HasInputPort("f_dis"):  # observer_error: oracle (analysis only)
+        builder.Connect(disturbance.get_output_port(), controller.GetInputPort("f_dis"))
 
     exports: dict[str, OutputPort] = {
         "state": state,
-        "F_h": human.GetOutputPort("F_h"),
-        "F_measured": human.GetOutputPort("F_measured"),
+        "F_h": force.F_true,
+        "F_measured": force.F_measured,
         "f_dis": disturbance.get_output_port(),
+        "tau": actuators.get_output_port(),
+        "tau_command": controller.GetOutputPort("tau"),
+        "tau_e": interaction.get_output_port(),
     }
-    for name in ("x_d", "xdot_d", "x_r", "xdot_r", "q_r", "qdot_r", "residual", "gap",
-                 "latch_time"):
-        exports[name] = outer.GetOutputPort(name)
-    for name in ("tau", "tau_command", "tau_e", "diagnostics", "adaptive_state"):
-        exports[name] = inner.GetOutputPort(name)
+    for name in ("x_d", "xdot_d", "residual", "gap", "latch_time"):
+        exports[name] = reshaper.GetOutputPort(name)
+    for name in ("x_r", "xdot_r"):
+        exports[name] = impedance.GetOutputPort(name)
+    for name in ("q_r", "qdot_r"):
+        exports[name] = joints.GetOutputPort(name)
+    for name in ("diagnostics", "adaptive_state"):
+        exports[name] = controller.GetOutputPort(name)
     for name, port in exports.items():
         builder.ExportOutput(port, name)
     loggers = {name: LogVectorOutput(exports[name], builder, period)

@@ -17,16 +17,40 @@ per-dimension vectors) factorizes, which gives the bound ζ of (4) exactly.
 """
 
 import itertools
+import math
 
 import numpy as np
+from numba import njit
 
-__all__ = ["RBFLattice", "gaussian_rbf"]
+__all__ = ["RBFLattice", "gaussian_rbf", "lattice_features"]
 
 
 def gaussian_rbf(Z: np.ndarray, centres: np.ndarray, widths: np.ndarray | float) -> np.ndarray:
     """S(Z) of (3): ``centres`` (l, g), ``widths`` η_j (l,) or a scalar; returns (l,)."""
     d = centres - np.asarray(Z, dtype=float)
     return np.exp(-np.einsum("ij,ij->i", d, d) / np.asarray(widths, dtype=float) ** 2)
+
+
+@njit(cache=True)
+def lattice_features(Z: np.ndarray, mid: np.ndarray, inv_half: np.ndarray,
+                     levels: np.ndarray, level_dim: np.ndarray, node_columns: np.ndarray,
+                     inv_eta2: float) -> np.ndarray:
+    """S(Z) of (3) on a lattice: S_j = exp(−Σ_k (Z̄_k − σ_jk)² / η²) with Z̄ = (Z − m)/h, from
+    the squared distance of Z̄ to each lattice level (``levels``, of dimension ``level_dim``)
+    and, per node, the level it takes in each dimension (``node_columns``, (l, g))."""
+    d = np.empty(levels.shape[0])
+    for c in range(levels.shape[0]):
+        k = level_dim[c]
+        e = (Z[k] - mid[k]) * inv_half[k] - levels[c]
+        d[c] = e * e
+    nodes, dims = node_columns.shape
+    S = np.empty(nodes)
+    for j in range(nodes):
+        total = 0.0
+        for k in range(dims):
+            total += d[node_columns[j, k]]
+        S[j] = math.exp(-inv_eta2 * total)
+    return S
 
 
 class RBFLattice:
@@ -75,29 +99,25 @@ class RBFLattice:
         self.scaled_centres = np.column_stack(
             [self.levels_per_dim[k][self.index[:, k]] for k in range(self.dim)])
         self.centres = self.mid + self.half * self.scaled_centres
-        # All levels in one vector, the dimension each belongs to, and a one-hot selection
-        # (l, Σp): node j picks level index[j, k] of dimension k.
+        # All levels in one vector and the dimension each belongs to.
         offsets = np.concatenate([[0], np.cumsum(self.centres_per_dim)[:-1]])
         self._levels_flat = np.concatenate(self.levels_per_dim)
         self._level_dim = np.repeat(np.arange(self.dim), self.centres_per_dim)
-        self._select = np.zeros((self.size, self._levels_flat.size))
-        rows = np.repeat(np.arange(self.size), self.dim)
-        cols = (offsets + self.index).ravel()
-        self._select[rows, cols] = 1.0
         self._inv_half = 1.0 / self.half
         self._inv_eta2 = 1.0 / self.eta**2
-        # −(1/η²)·selection, so that S = exp(sel · d²) is one product and one exp.
-        self._neg_select = -self._inv_eta2 * self._select
+        #: Column of ``_levels_flat`` that node j uses in dimension k, shape (l, g).
+        self._node_columns = (offsets + self.index).astype(np.int64)
 
     def scale(self, Z: np.ndarray) -> np.ndarray:
         """Z̄ = (Z − m) / h."""
         return (np.asarray(Z, dtype=float) - self.mid) * self._inv_half
 
     def features(self, Z: np.ndarray) -> np.ndarray:
-        """S(Z) of (3), shape (l,), by the product form (Σp exponents, one matrix product)."""
-        d = ((Z - self.mid) * self._inv_half)[self._level_dim] - self._levels_flat
-        d *= d
-        return np.exp(self._neg_select @ d)
+        """S(Z) of (3), shape (l,), by the product form (Σp squared distances, then one sum
+        of g of them per node; compiled)."""
+        return lattice_features(np.asarray(Z, dtype=float), self.mid, self._inv_half,
+                                self._levels_flat, self._level_dim, self._node_columns,
+                                self._inv_eta2)
 
     def features_direct(self, Z: np.ndarray) -> np.ndarray:
         """S(Z) of (3) node by node, ‖Z̄ − σ_j‖² summed per node (reference for tests)."""

@@ -51,6 +51,7 @@ import numpy as np
 import scipy.integrate
 import scipy.linalg
 import scipy.optimize
+from numba import njit
 from pydrake.solvers import (
     ClarabelSolver,
     MathematicalProgram,
@@ -67,6 +68,7 @@ __all__ = [
     "energy_matrix",
     "lvi_matrices",
     "lvi_residual",
+    "moving_bezier_deformation",
     "null_space_optimum",
     "optimal_equality_scale",
     "pdnn_bounds",
@@ -361,14 +363,15 @@ class BezierBasis:
         d1[:-1] = self.powers[1:, None] * C.T[1:]
         d2 = np.zeros((n, n))
         d2[:-2] = (self.powers * (self.powers - 1.0))[2:, None] * C.T[2:]
-        self._G = np.hstack([C.T, d1, d2])
+        #: (n, 3n): the powers [s^0 .. s^(n−1)] to the basis and its two s-derivatives.
+        self.G = np.hstack([C.T, d1, d2])
         self.n = n
 
     def evaluate(self, control_points: np.ndarray, t0: float, T: float, t: float
                  ) -> np.ndarray:
         """[value, d/dt, d²/dt²] at time t, shape (3, dim); control_points (dim, n)."""
         up = ((t - t0) / T) ** self.powers
-        basis = (up @ self._G).reshape(3, self.n)
+        basis = (up @ self.G).reshape(3, self.n)
         basis[1] *= 1.0 / T
         basis[2] *= 1.0 / (T * T)
         return basis @ control_points.T
@@ -378,11 +381,65 @@ class BezierBasis:
         """[value, d/dt, d²/dt²] at time t of a curve whose control points move: P(t) with
         Ṗ, P̈ given (each (dim, n)): x = bP, ẋ = b'P + bṖ, ẍ = b''P + 2b'Ṗ + bP̈. Shape (3, dim)."""
         up = ((t - t0) / T) ** self.powers
-        b, b1, b2 = (up @ self._G).reshape(3, self.n)
+        b, b1, b2 = (up @ self.G).reshape(3, self.n)
         b1 = b1 * (1.0 / T)
         b2 = b2 * (1.0 / (T * T))
         return np.stack([points @ b, points @ b1 + rates @ b,
                          points @ b2 + 2.0 * (rates @ b1) + accels @ b])
+
+
+@njit(cache=True)
+def moving_bezier_deformation(t: float, t_i: float, T: float, knots: np.ndarray,
+                              coefficients: np.ndarray, last: np.ndarray, lower: np.ndarray,
+                              upper: np.ndarray, free: np.ndarray, G: np.ndarray
+                              ) -> np.ndarray:
+    """[Φ, Φ̇, Φ̈](t) of a window, shape (3, axes), control points moving with the network.
+
+    The network's v(t) is the cubic spline with ``knots`` (K,) [s since t_i] and
+    ``coefficients`` (4, K − 1, axes, n) (highest power first), held at ``last`` (axes, n)
+    past the last knot. The control points are P = free ∘ clip(v_primal, lower, upper)
+    (pinned points of (15) at 0, bounds (21)), so Ṗ, P̈ are the primal's rates where it is
+    inside the bounds and free, else 0; then Φ = bP, Φ̇ = b'P + bṖ, Φ̈ = b''P + 2b'Ṗ + bP̈
+    with b the Bernstein basis on [t_i, t_i + T] from ``G`` (`BezierBasis`). Compiled: the
+    reshaper evaluates it at every derivative evaluation inside a window.
+    """
+    axes, n_points = lower.shape
+    tau = t - t_i
+    v = np.empty((axes, n_points))
+    vdot = np.zeros((axes, n_points))
+    vddot = np.zeros((axes, n_points))
+    if tau >= knots[-1]:
+        v[:, :] = last[:, :n_points]
+    else:
+        k = max(np.searchsorted(knots, tau, side="right") - 1, 0)
+        h = tau - knots[k]
+        for a in range(axes):
+            for j in range(n_points):
+                c3, c2, c1, c0 = (coefficients[0, k, a, j], coefficients[1, k, a, j],
+                                  coefficients[2, k, a, j], coefficients[3, k, a, j])
+                v[a, j] = ((c3 * h + c2) * h + c1) * h + c0
+                vdot[a, j] = (3.0 * c3 * h + 2.0 * c2) * h + c1
+                vddot[a, j] = 6.0 * c3 * h + 2.0 * c2
+    s = tau / T
+    basis = np.zeros(3 * n_points)
+    power = 1.0
+    for j in range(n_points):  # the powers s^j times G's rows: b, db/ds, d²b/ds²
+        basis += power * G[j]
+        power *= s
+    out = np.zeros((3, axes))
+    for a in range(axes):
+        for j in range(n_points):
+            p, pd, pdd = v[a, j], vdot[a, j], vddot[a, j]
+            if p <= lower[a, j]:
+                p, pd, pdd = lower[a, j], 0.0, 0.0
+            elif p >= upper[a, j]:
+                p, pd, pdd = upper[a, j], 0.0, 0.0
+            p, pd, pdd = free[j] * p, free[j] * pd, free[j] * pdd
+            b, b1, b2 = basis[j], basis[n_points + j] / T, basis[2 * n_points + j] / (T * T)
+            out[0, a] += b * p
+            out[1, a] += b1 * p + b * pd
+            out[2, a] += b2 * p + 2.0 * b1 * pd + b * pdd
+    return out
 
 
 # --- Verification and benchmarking helpers (analysis/pdnn_convergence.py) -------------------

@@ -54,7 +54,13 @@ from drake_exo.pdnn_network import (
     pdnn_field_rate_rows,
     pdnn_field_rows,
 )
-from drake_exo.reshaping_qp import BezierBasis, QpSolver, ScaledReshapingQp, lvi_residual
+from drake_exo.reshaping_qp import (
+    BezierBasis,
+    QpSolver,
+    ScaledReshapingQp,
+    lvi_residual,
+    moving_bezier_deformation,
+)
 
 __all__ = ["LATCH_ON", "PAST_END_POLICIES", "PDNN_INTEGRATION", "PDNN_INTEGRATORS",
            "STATE_SCALE", "ReshapingConfig", "ReshapingWindow", "TrajectoryReshaper"]
@@ -438,18 +444,30 @@ class TrajectoryReshaper(LeafSystem):
         window = context.get_abstract_state(self._window_index).get_value()
         out = self._base(t, window.frozen)
         if window.active and window.t_i <= t <= window.t_f:
-            v, vdot, vddot = self._network(context)
-            lo, hi = window.lower[:, :self._config.num_waypoints], window.upper[
-                :, :self._config.num_waypoints]
-            primal = v[:, :self._config.num_waypoints]
-            # Ṗ, P̈: the primal's rate where it is inside (21) and not pinned, else 0.
-            moving = ((primal > lo) & (primal < hi)) * self._free
-            out += self._bezier.evaluate_moving(
-                self._deformation_points(v, window),
-                moving * vdot[:, :self._config.num_waypoints],
-                moving * vddot[:, :self._config.num_waypoints],
-                window.t_i, window.t_f - window.t_i, t)
+            n = self._config.num_waypoints
+            lower, upper = window.lower[:, :n], window.upper[:, :n]
+            if self._inline:
+                out += self._moving_deformation(t, window, lower, upper, *self._network(context))
+            else:
+                trajectory = window.trajectory
+                out += moving_bezier_deformation(
+                    t, window.t_i, window.t_f - window.t_i, trajectory.t,
+                    trajectory.coefficients, trajectory.v[-1], lower, upper, self._free,
+                    self._bezier.G)
         output.SetFromVector(out.ravel())
+
+    def _moving_deformation(self, t: float, window: ReshapingWindow, lower: np.ndarray,
+                            upper: np.ndarray, v: np.ndarray, vdot: np.ndarray,
+                            vddot: np.ndarray) -> np.ndarray:
+        """[Φ, Φ̇, Φ̈](t) from the network's (v, v̇, v̈): the numpy form of
+        `reshaping_qp.moving_bezier_deformation` (inline mode; tests compare them)."""
+        n = self._config.num_waypoints
+        primal = v[:, :n]
+        # Ṗ, P̈: the primal's rate where it is inside (21) and not pinned, else 0.
+        moving = ((primal > lower) & (primal < upper)) * self._free
+        return self._bezier.evaluate_moving(self._deformation_points(v, window),
+                                            moving * vdot[:, :n], moving * vddot[:, :n],
+                                            window.t_i, window.t_f - window.t_i, t)
 
     def _calc_residual(self, context, output: BasicVector):
         window = context.get_abstract_state(self._window_index).get_value()

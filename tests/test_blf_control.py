@@ -203,9 +203,6 @@ def test_fused_adaptive_laws_equal_the_separate_laws():
                else (gam[k], th[k]) for k in shapes}
     leak = np.concatenate([np.broadcast_to(-(per_col[k][0] * per_col[k][1]), shapes[k])
                            .ravel() for k in shapes])
-    blocks = [(starts[0], shapes["D"], S_dg, per_col["D"][0] * np.outer(z2, a1d).ravel()),
-              (starts[1], shapes["C"], S_c, per_col["C"][0] * np.outer(z2, a1).ravel()),
-              (starts[2], shapes["G"], S_dg, gam["G"] * z2),
-              (starts[3], shapes["d"], S_d, gam["d"] * K_d * f_t)]
-    out = blf.adapt_all(np.empty_like(W), W, W_ref, leak, blocks)
+    out = blf.adapt_all(np.empty_like(W), W, W_ref, leak, S_dg, S_c, S_dg, S_d, z2, a1, a1d,
+                        K_d * f_t, per_col["D"][0], per_col["C"][0], gam["G"], gam["d"])
     np.testing.assert_allclose(out, expected, rtol=1e-13, atol=1e-13)

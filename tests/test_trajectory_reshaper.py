@@ -347,3 +347,28 @@ def test_per_window_and_inline_networks_give_the_same_reference():
     np.testing.assert_array_less(errors[1e-4], [1e-6, 1e-4, 1e-2])  # m, m/s, m/s²
     np.testing.assert_array_less(errors[1e-6], [1e-8, 1e-6, 1e-3])
     assert np.all(errors[1e-6] < errors[1e-4])
+
+
+def test_compiled_deformation_equals_the_numpy_bezier_of_the_network():
+    """`moving_bezier_deformation` (the per-window hot path) against the numpy form: the
+    spline's (v, v̇, v̈), clipped and pinned control points and `BezierBasis.evaluate_moving`,
+    inside the transient, with a bound active, and past the last knot."""
+    t_i = 1.5
+    config = ReshapingConfig(relatch_interval=100.0, upper_bound=[0.415, -0.10])
+    simulator, reshaper = _build(config, [0.0, t_i, 100.0], [[0.0, 0.0], [10.0, 0.0],
+                                                            [10.0, 0.0]])
+    simulator.AdvanceTo(t_i + 1e-6)
+    window = reshaper.latched_window(reshaper.GetMyContextFromRoot(simulator.get_context()))
+    trajectory, n = window.trajectory, config.num_waypoints
+    lower, upper = window.lower[:, :n], window.upper[:, :n]
+    clipped = 0
+    for tau in (1e-4, 3e-3, 0.01, 0.05, 0.3, 0.9, trajectory.t[-1] + 0.01):
+        t = t_i + tau
+        v, vdot, vddot = trajectory.evaluate(tau)
+        clipped += np.count_nonzero(v[:, :n] >= upper)
+        expected = reshaper._moving_deformation(t, window, lower, upper, v, vdot, vddot)
+        got = rq.moving_bezier_deformation(t, window.t_i, config.window, trajectory.t,
+                                           trajectory.coefficients, trajectory.v[-1], lower,
+                                           upper, reshaper._free, reshaper._bezier.G)
+        np.testing.assert_allclose(got, expected, rtol=1e-10, atol=1e-12)
+    assert clipped > 0
