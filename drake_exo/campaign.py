@@ -4,33 +4,36 @@ Each run draws, from one ``numpy`` generator seeded by ``CampaignSpec.seed``:
 
 - the subject's mass: ``subject.mass_scale`` ~ U[1 − m, 1 + m] (the controller keeps its
   nominal prior, so this is model error it must absorb);
-- the disturbance f_dis of (1): amplitude per joint ~ U[0, A] [N·m], phase per joint
+- the disturbance f_dis of (1): amplitude per joint ~ U[0, A_j] [N·m], phase per joint
   ~ U[0, 2π) [rad] (the scenario's frequency and bias are kept);
-- one force pulse: onset ~ U[onset range] [s], amplitude ‖F‖ ~ U[force range] [N] in a
-  uniformly drawn task-space direction (replaces the scenario's pulses, which a short
-  horizon would not reach);
+- ``pulse_count`` force pulses: onset ~ U[onset range] [s], amplitude ‖F‖ ~ U[force range]
+  [N] in a uniformly drawn task-space direction (they replace the scenario's pulses, which a
+  short horizon would not reach);
 - the initial joint error z1(0) (``initial_joint_error``): uniform direction, norm
-  ~ U[0, e·k_d] [rad], inside the barrier as Theorem 5 requires.
+  ~ U[0, e·k_d] [rad], inside the barrier as Theorem 5 requires;
+- then every entry of ``uniform`` (the draw spec): ``FIELD`` ~ U[low, high], in the order
+  given — any scalar scenario field, e.g. the fault levels
+  ``human_force.sensor.faults.spike_rate`` or ``actuators.torque_lag``.
 
 A run is described by ``FIELD=VALUE`` overrides of the scenario file (the same syntax as
 ``drake-exo simulate --set``), so workers rebuild their own diagram (pydrake objects do not
-pickle) and every run can be repeated from the campaign table. Runs execute in a
-``ProcessPoolExecutor`` with the spawn start method.
+pickle) and every run can be repeated from the campaign table. A run is identified by
+``run_key``: a hash of its overrides, duration and scenario text, which is what ``--resume``
+matches. ``campaign_runner.run_campaign`` executes the runs on Dask.
 """
 
-import concurrent.futures
-import csv
 import dataclasses
+import hashlib
 import json
-import multiprocessing
-import os
+import tempfile
 import time
 import traceback
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["CampaignSpec", "run_campaign", "run_one", "sample_overrides", "summarize_runs"]
+__all__ = ["CampaignSpec", "make_tasks", "run_campaign", "run_key", "run_one",
+           "sample_overrides"]
 
 
 @dataclasses.dataclass
@@ -43,152 +46,136 @@ class CampaignSpec:
     duration: float = 3.0
     seed: int = 0
     mass_scale_spread: float = 0.2
-    disturbance_amplitude: float = 1.0
+    #: Largest disturbance amplitude [N·m]: one value for both joints, or one per joint.
+    disturbance_amplitude: float | tuple[float, float] = 1.0
+    #: Number of random pushes per run.
+    pulse_count: int = 1
     pulse_onset: tuple[float, float] = (0.3, 1.0)
     pulse_force: tuple[float, float] = (5.0, 12.0)
     pulse_duration: float = 0.8
     pulse_rise_time: float = 0.3
     #: Largest ‖z1(0)‖ as a fraction of k_d.
     initial_error_fraction: float = 0.3
+    #: The draw spec: (FIELD, low, high) triples, FIELD ~ U[low, high] per run.
+    uniform: tuple[tuple[str, float, float], ...] = ()
     #: Overrides applied to every run; by default windows that the short horizon cuts are
     #: still latched (so Theorem 3 is checked on them).
     extra_overrides: tuple[str, ...] = ("reshaping.past_end_policy=run_past",)
 
 
+def _pair(v) -> str:
+    return f"[{v[0]:.6g}, {v[1]:.6g}]"
+
+
 def sample_overrides(spec: CampaignSpec, k_d: float, rng: np.random.Generator) -> list[str]:
     """One run's overrides (see the module docstring for the distributions)."""
     m = rng.uniform(1.0 - spec.mass_scale_spread, 1.0 + spec.mass_scale_spread)
-    amp = rng.uniform(0.0, spec.disturbance_amplitude, 2)
+    amp = rng.uniform(0.0, 1.0, 2) * np.broadcast_to(spec.disturbance_amplitude, 2)
     phase = rng.uniform(0.0, 2.0 * np.pi, 2)
-    onset = rng.uniform(*spec.pulse_onset)
-    force = rng.uniform(*spec.pulse_force)
-    angle = rng.uniform(0.0, 2.0 * np.pi)
+    pulses = []
+    for _ in range(spec.pulse_count):
+        onset = rng.uniform(*spec.pulse_onset)
+        force = rng.uniform(*spec.pulse_force)
+        angle = rng.uniform(0.0, 2.0 * np.pi)
+        pulses.append(f"{{onset: {onset:.6g}, duration: {spec.pulse_duration:.6g}, "
+                      f"amplitude: {_pair(force * np.array([np.cos(angle), np.sin(angle)]))}, "
+                      f"rise_time: {spec.pulse_rise_time:.6g}}}")
     e_dir = rng.uniform(0.0, 2.0 * np.pi)
     e_norm = rng.uniform(0.0, spec.initial_error_fraction * k_d)
+    drawn = [f"{field}={rng.uniform(low, high):.6g}" for field, low, high in spec.uniform]
+    return [f"subject.mass_scale={m:.6g}", f"disturbance.amplitude={_pair(amp)}",
+            f"disturbance.phase={_pair(phase)}", "human_force.kind=pulses",
+            f"human_force.pulses=[{', '.join(pulses)}]",
+            f"initial_joint_error={_pair(e_norm * np.array([np.cos(e_dir), np.sin(e_dir)]))}",
+            *drawn, *spec.extra_overrides]
 
-    def pair(v):
-        return f"[{v[0]:.6g}, {v[1]:.6g}]"
 
-    pulse = (f"[{{onset: {onset:.6g}, duration: {spec.pulse_duration:.6g}, amplitude: "
-             f"{pair(force * np.array([np.cos(angle), np.sin(angle)]))}, "
-             f"rise_time: {spec.pulse_rise_time:.6g}}}]")
-    return [f"subject.mass_scale={m:.6g}", f"disturbance.amplitude={pair(amp)}",
-            f"disturbance.phase={pair(phase)}", "human_force.kind=pulses",
-            f"human_force.pulses={pulse}",
-            f"initial_joint_error={pair(e_norm * np.array([np.cos(e_dir), np.sin(e_dir)]))}",
-            *spec.extra_overrides]
+def run_key(scenario_text: str, duration: float, overrides: list[str]) -> str:
+    """The run's identity for ``--resume``: a SHA-256 of the scenario file's text, the
+    duration and the overrides (16 hex digits). Independent of the run's index."""
+    blob = json.dumps(dict(scenario=scenario_text, duration=float(duration),
+                           overrides=list(overrides)), sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def make_tasks(spec: CampaignSpec, out: Path | None) -> list[dict]:
+    """The campaign's runs, in index order: index, key, scenario path and text, overrides,
+    duration and results folder (None: the worker verifies in a temporary folder)."""
+    from drake_exo.scenario import load_scenario, scenario_path
+
+    path = scenario_path(spec.scenario).resolve()
+    base = load_scenario(path)
+    text = path.read_text()
+    rng = np.random.default_rng(spec.seed)
+    tasks = []
+    for i in range(spec.runs):
+        overrides = sample_overrides(spec, base.controller.k_d, rng)
+        key = run_key(text, spec.duration, overrides)
+        tasks.append(dict(index=i, key=key, scenario=str(path), scenario_text=text,
+                          duration=spec.duration, overrides=overrides,
+                          out=None if out is None else str(Path(out) / f"run_{i:04d}")))
+    return tasks
+
+
+def _scenario_file(task: dict, scratch: Path) -> str:
+    """The scenario path on this worker: the task's own if it holds the same text (relative
+    paths in it then resolve as on the client), else a copy written to ``scratch``."""
+    path = Path(task["scenario"])
+    if path.is_file() and path.read_text() == task["scenario_text"]:
+        return str(path)
+    copy = scratch / path.name
+    copy.write_text(task["scenario_text"])
+    return str(copy)
 
 
 def run_one(task: dict) -> dict:
-    """Simulates and verifies one run (in a worker process). ``task``: index, scenario path,
-    overrides, duration, out folder. Returns a JSON-able record; never raises."""
+    """Simulates and verifies one run (in a worker process). Returns a JSON-able record
+    (index, key, overrides, status, claims, message, wall time); never raises."""
     from drake_exo.results import ResultsWriter, summarize
     from drake_exo.scenario import load_scenario
     from drake_exo.simulation import simulate
     from drake_exo.verification import load_results, verify, write_report
 
     start = time.perf_counter()
-    record = dict(index=task["index"], overrides=task["overrides"], status="ok", claims={},
-                  message="")
-    try:
-        scenario = load_scenario(task["scenario"], task["overrides"])
-        scenario.duration = task["duration"]
-        scenario.validate()
-        folder = Path(task["out"])
+    record = dict(index=task["index"], key=task["key"], overrides=task["overrides"],
+                  status="ok", claims={}, message="")
+    with tempfile.TemporaryDirectory(prefix="drake_exo_run_") as scratch:
         try:
-            result = simulate(scenario, progress=False)
-        except RuntimeError as e:  # the barrier monitor stopped the run
-            record.update(status="barrier_broken", message=str(e))
-            record["claims"]["theorem5.barrier"] = dict(status="fail", margin=None,
-                                                        measured=None, bound=None)
-            return record
-        writer = ResultsWriter(folder)
-        writer.write(result, summarize(result))
-        writer.commit()
-        scenario_run, signals = load_results(folder)
-        v = verify(scenario_run, signals)
-        write_report(v, folder, folder / "verification", plots=False)
-        record["claims"] = {c.id: dict(status=c.status, margin=c.margin, measured=c.measured,
-                                       bound=c.bound) for c in v.claims}
-        record["status"] = "ok" if v.passed else "claim_failed"
-    except Exception as e:  # report, do not kill the campaign
-        record.update(status="error", message=f"{type(e).__name__}: {e}\n"
-                      f"{traceback.format_exc(limit=3)}")
-    finally:
-        record["wall_time_s"] = time.perf_counter() - start
+            scenario = load_scenario(_scenario_file(task, Path(scratch)), task["overrides"])
+            scenario.duration = task["duration"]
+            scenario.validate()
+            folder = Path(task["out"]) if task.get("out") else Path(scratch) / "run"
+            try:
+                result = simulate(scenario, progress=False)
+            except RuntimeError as e:  # the barrier monitor stopped the run
+                record.update(status="barrier_broken", message=str(e))
+                record["claims"]["theorem5.barrier"] = dict(status="fail", margin=None,
+                                                            measured=None, bound=None)
+                return record
+            writer = ResultsWriter(folder)
+            writer.write(result, summarize(result))
+            writer.commit()
+            scenario_run, signals = load_results(folder)
+            v = verify(scenario_run, signals)
+            write_report(v, folder, folder / "verification", plots=False)
+            record["claims"] = {c.id: dict(status=c.status, margin=c.margin,
+                                           measured=c.measured, bound=c.bound)
+                                for c in v.claims}
+            record["max_z1_norm"] = result.max_z1_norm
+            record["status"] = "ok" if v.passed else "claim_failed"
+            if not v.passed:
+                record["message"] = "failed: " + ", ".join(
+                    c.id for c in v.claims if c.status == "fail")
+        except Exception as e:  # report, do not kill the campaign
+            record.update(status="error", message=f"{type(e).__name__}: {e}\n"
+                          f"{traceback.format_exc(limit=3)}")
+        finally:
+            record["wall_time_s"] = time.perf_counter() - start
     return record
 
 
-def summarize_runs(records: list[dict]) -> dict:
-    """Pass rate of the runs (every claim pass or n/a) and, per claim, pass/fail/n/a counts
-    and the worst margin with the run it came from."""
-    claims: dict[str, dict] = {}
-    for r in records:
-        for cid, c in r["claims"].items():
-            e = claims.setdefault(cid, dict(passed=0, failed=0, na=0, worst_margin=None,
-                                            worst_run=None))
-            e[{"pass": "passed", "fail": "failed"}.get(c["status"], "na")] += 1
-            m = c["margin"]
-            if m is not None and (e["worst_margin"] is None or m < e["worst_margin"]):
-                e["worst_margin"], e["worst_run"] = m, r["index"]
-    for e in claims.values():
-        evaluated = e["passed"] + e["failed"]
-        e["pass_rate"] = e["passed"] / evaluated if evaluated else None
-    ok = sum(r["status"] == "ok" for r in records)
-    return dict(runs=len(records), passed=ok, pass_rate=ok / len(records) if records else None,
-                statuses={s: sum(r["status"] == s for r in records)
-                          for s in ("ok", "claim_failed", "barrier_broken", "error")},
-                claims=claims)
+def run_campaign(spec: CampaignSpec, out: Path, **options) -> dict:
+    """``campaign_runner.run_campaign`` (the Dask executor); kept here for callers."""
+    from drake_exo.campaign_runner import run_campaign as run
 
-
-def _markdown(summary: dict, spec: CampaignSpec) -> str:
-    lines = [f"# Monte-Carlo campaign: {spec.scenario}, {summary['runs']} runs of "
-             f"{spec.duration} s, seed {spec.seed}", "",
-             f"Runs with every claim holding: {summary['passed']}/{summary['runs']} "
-             f"({100 * (summary['pass_rate'] or 0):.0f} %); statuses {summary['statuses']}.",
-             "", "| claim | pass | fail | n/a | pass rate | worst margin | worst run |",
-             "|---|---|---|---|---|---|---|"]
-    for cid, e in summary["claims"].items():
-        rate = "—" if e["pass_rate"] is None else f"{100 * e['pass_rate']:.0f} %"
-        margin = "—" if e["worst_margin"] is None else f"{e['worst_margin']:.4g}"
-        lines.append(f"| `{cid}` | {e['passed']} | {e['failed']} | {e['na']} | {rate} | "
-                     f"{margin} | {e['worst_run']} |")
-    return "\n".join(lines) + "\n"
-
-
-def run_campaign(spec: CampaignSpec, out: Path, workers: int | None = None,
-                 progress: bool = True) -> dict:
-    """Runs the campaign into OUT (runs/run_NNN results folders, campaign.json,
-    campaign.md, runs.csv) in parallel local processes; returns the summary."""
-    from drake_exo.scenario import load_scenario, scenario_path
-
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    path = str(scenario_path(spec.scenario).resolve())
-    base = load_scenario(path)
-    rng = np.random.default_rng(spec.seed)
-    tasks = [dict(index=i, scenario=path, duration=spec.duration,
-                  overrides=sample_overrides(spec, base.controller.k_d, rng),
-                  out=str(out / "runs" / f"run_{i:03d}")) for i in range(spec.runs)]
-    workers = workers or os.cpu_count() or 1
-    records = []
-    context = multiprocessing.get_context("spawn")
-    with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context) as pool:
-        for record in pool.map(run_one, tasks):
-            records.append(record)
-            if progress:
-                print(f"run {record['index']:3d}: {record['status']:14s} "
-                      f"{record['wall_time_s']:6.1f} s", flush=True)
-    summary = summarize_runs(records)
-    summary["spec"] = dataclasses.asdict(spec)
-    (out / "campaign.json").write_text(json.dumps(dict(summary=summary, runs=records),
-                                                  indent=1, default=float))
-    (out / "campaign.md").write_text(_markdown(summary, spec))
-    with open(out / "runs.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["index", "status", "wall_time_s", "failed_claims", "overrides"])
-        for r in records:
-            failed = [c for c, v in r["claims"].items() if v["status"] == "fail"]
-            w.writerow([r["index"], r["status"], f"{r['wall_time_s']:.1f}", " ".join(failed),
-                        " ".join(r["overrides"])])
-    return summary
+    return run(spec, out, **options)

@@ -1,14 +1,29 @@
-"""A small Monte-Carlo campaign (4 short runs, 2 processes) through drake_exo.campaign."""
+"""Monte-Carlo campaigns on Dask: draws, Wilson intervals, a local cluster, a real
+``dask scheduler`` with two ``dask worker`` processes on localhost, and Ctrl-C + --resume."""
 
 import json
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
+import pytest
+import scipy.stats
 
-from drake_exo.campaign import CampaignSpec, run_campaign, sample_overrides
+from drake_exo.campaign import CampaignSpec, make_tasks, run_campaign, sample_overrides
+from drake_exo.campaign_report import wilson_interval
+from drake_exo.campaign_runner import load_records
+from drake_exo.config_io import ConfigError
 from drake_exo.scenario import load_scenario
 
+ROOT = Path(__file__).resolve().parents[1]
+DASK = str(Path(sys.executable).with_name("dask"))
 
-def test_overrides_are_seeded_and_inside_the_barrier(tmp_path):
+
+def test_overrides_are_seeded_and_inside_the_barrier():
     spec = CampaignSpec(initial_error_fraction=0.5)
     a = [sample_overrides(spec, 0.3, np.random.default_rng(1)) for _ in range(2)]
     assert a[0] == a[1]
@@ -20,19 +35,168 @@ def test_overrides_are_seeded_and_inside_the_barrier(tmp_path):
         assert len(scenario.human_force.pulses) == 1
 
 
-def test_small_campaign_reports_pass_rate(tmp_path):
-    base = tmp_path / "base.yaml"
-    base.write_text("description: campaign test\nreshaping: {enabled: false}\n"
-                    "duration: 0.8\n")
-    spec = CampaignSpec(scenario=str(base), runs=4, duration=0.8, seed=3,
-                        pulse_onset=(0.1, 0.3))
-    summary = run_campaign(spec, tmp_path / "mc", workers=2, progress=False)
+def test_draw_spec_and_per_joint_disturbance():
+    spec = CampaignSpec(disturbance_amplitude=(2.0, 1.0), pulse_count=2,
+                        uniform=(("subject.mass_scale", 1.25, 1.3),))
+    for seed in range(10):
+        scenario = load_scenario("subject1",
+                                 sample_overrides(spec, 0.3, np.random.default_rng(seed)))
+        # The draw comes after the base draws, so it overrides the mass drawn first.
+        assert 1.25 <= scenario.subject.mass_scale <= 1.3
+        assert len(scenario.human_force.pulses) == 2
+        assert 0 <= scenario.disturbance.amplitude[0] <= 2.0
+        assert 0 <= scenario.disturbance.amplitude[1] <= 1.0
+
+
+def test_run_keys_hash_the_overrides_not_the_index(tmp_path):
+    spec = CampaignSpec(runs=5, seed=2)
+    tasks = make_tasks(spec, tmp_path)
+    assert len({t["key"] for t in tasks}) == 5
+    # The first runs of a longer campaign of the same seed are the same runs, same keys.
+    longer = make_tasks(CampaignSpec(runs=8, seed=2), tmp_path)
+    assert [t["key"] for t in longer[:5]] == [t["key"] for t in tasks]
+    # Another duration is another run.
+    other = make_tasks(CampaignSpec(runs=5, seed=2, duration=1.0), tmp_path)
+    assert not {t["key"] for t in other} & {t["key"] for t in tasks}
+
+
+@pytest.mark.parametrize("k, n", [(0, 4), (4, 4), (3, 10), (480, 500), (1, 1)])
+def test_wilson_interval_matches_scipy(k, n):
+    ci = scipy.stats.binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+    assert wilson_interval(k, n) == pytest.approx((ci.low, ci.high), abs=1e-12)
+
+
+# --- campaigns through Dask (short runs: 0.3 s each, no figures) ------------------------------
+
+SPEC = dict(runs=4, duration=0.3, seed=3, pulse_onset=(0.05, 0.15))
+
+
+@pytest.fixture(scope="module")
+def base_scenario(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("campaign") / "base.yaml"
+    path.write_text("description: campaign test\nreshaping: {enabled: false}\nduration: 0.3\n")
+    return path
+
+
+@pytest.fixture(scope="module")
+def local_campaign(base_scenario, tmp_path_factory):
+    out = tmp_path_factory.mktemp("local")
+    summary = run_campaign(CampaignSpec(scenario=str(base_scenario), **SPEC), out, workers=2,
+                           figures=False, progress=False)
+    return out, summary
+
+
+def test_local_cluster_campaign_reports_pass_rates(local_campaign):
+    out, summary = local_campaign
+    records = json.loads((out / "campaign.json").read_text())["runs"]
     assert summary["runs"] == 4
-    assert summary["statuses"]["error"] == 0, json.loads(
-        (tmp_path / "mc" / "campaign.json").read_text())["runs"]
-    assert 0.0 <= summary["pass_rate"] <= 1.0
+    assert summary["statuses"]["error"] == 0, records
+    assert summary["executor"]["workers"] == 2
     barrier = summary["claims"]["theorem5.barrier"]
     assert barrier["passed"] + barrier["failed"] == 4
     assert barrier["worst_margin"] is not None
-    assert (tmp_path / "mc" / "campaign.md").read_text().count("theorem5.barrier") == 1
-    assert len((tmp_path / "mc" / "runs.csv").read_text().splitlines()) == 5
+    assert tuple(barrier["wilson95"]) == pytest.approx(
+        wilson_interval(barrier["passed"], 4))
+    table = (out / "campaign.md").read_text()
+    assert table.count("| `theorem5.barrier` |") == 1
+    assert f"Barrier ‖z1‖ < k_d (Theorem 5): {barrier['passed']}/4 runs" in table
+    assert len((out / "runs.csv").read_text().splitlines()) == 5
+    assert len(load_records(out / "runs.jsonl")) == 4
+    assert sorted(p.name for p in (out / "runs").iterdir()) == [
+        f"run_{i:04d}" for i in range(4)]
+
+
+def test_existing_records_need_resume(local_campaign, base_scenario):
+    out, _ = local_campaign
+    with pytest.raises(ConfigError, match="--resume"):
+        run_campaign(CampaignSpec(scenario=str(base_scenario), **SPEC), out, workers=1,
+                     figures=False, progress=False)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def dask_cluster():
+    """A real ``dask scheduler`` and two ``dask worker`` processes on 127.0.0.1."""
+    from dask.distributed import Client
+
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    procs = [subprocess.Popen([DASK, "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                               "--no-dashboard"], stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)]
+    try:
+        for _ in range(2):
+            procs.append(subprocess.Popen(
+                [DASK, "worker", address, "--nthreads", "1", "--no-nanny", "--host", "127.0.0.1",
+                 "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        with Client(address, timeout="30s") as client:
+            client.wait_for_workers(2, timeout=45)
+        yield address
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+def test_scheduler_and_two_workers_match_the_local_run(dask_cluster, local_campaign,
+                                                       base_scenario, tmp_path):
+    local_out, local = local_campaign
+    summary = run_campaign(CampaignSpec(scenario=str(base_scenario), **SPEC), tmp_path / "d",
+                           scheduler=dask_cluster, keep_runs=False, figures=False,
+                           progress=False)
+    assert summary["executor"]["workers"] == 2
+    remote = load_records(tmp_path / "d" / "runs.jsonl")
+    here = load_records(local_out / "runs.jsonl")
+    assert set(remote) == set(here) and len(remote) == 4
+    for key, r in remote.items():
+        h = here[key]
+        assert (r["index"], r["status"]) == (h["index"], h["status"])
+        assert r["max_z1_norm"] == pytest.approx(h["max_z1_norm"], rel=1e-9)
+        assert r["claims"].keys() == h["claims"].keys()
+        for cid, c in r["claims"].items():
+            assert c["status"] == h["claims"][cid]["status"], cid
+            if c["margin"] is not None:
+                assert c["margin"] == pytest.approx(h["claims"][cid]["margin"], rel=1e-9,
+                                                    abs=1e-12), cid
+    assert summary["statuses"] == local["statuses"]
+
+
+def test_sigint_then_resume_completes_without_repeating(base_scenario, tmp_path):
+    out = tmp_path / "mc"
+    command = [sys.executable, str(ROOT / "analysis" / "monte_carlo.py"), "--out", str(out),
+               "--scenario", str(base_scenario), "--runs", "6", "--duration", "0.3",
+               "--seed", "11", "--workers", "1", "--onset", "0.05", "0.15", "--no-figures"]
+    first = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             text=True)
+    records = out / "runs.jsonl"
+    deadline = time.monotonic() + 90
+    while time.monotonic() < deadline and first.poll() is None:
+        if records.exists() and len(records.read_text().splitlines()) >= 2:
+            break
+        time.sleep(0.05)
+    assert first.poll() is None, first.communicate()
+    first.send_signal(signal.SIGINT)
+    _, err = first.communicate(timeout=60)
+    assert first.returncode == 130, err
+    assert "--resume" in err
+    assert not (out / "campaign.md").exists()  # no summary that looks finished
+    before = records.read_text().splitlines()
+    assert 2 <= len(before) < 6
+    second = subprocess.run([*command, "--resume"], capture_output=True, text=True,
+                            timeout=120)
+    assert second.returncode == 0, second.stderr
+    assert f"6 runs, {len(before)} already done, submitting {6 - len(before)}" in second.stderr
+    after = records.read_text().splitlines()
+    assert after[:len(before)] == before  # finished runs kept as they were
+    keys = [json.loads(line)["key"] for line in after]
+    assert len(keys) == 6 and len(set(keys)) == 6  # every run once: none repeated
+    assert json.loads((out / "campaign.json").read_text())["summary"]["runs"] == 6
