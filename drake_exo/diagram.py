@@ -22,11 +22,13 @@ from collections.abc import Mapping
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
-from pydrake.systems.primitives import Gain, LogVectorOutput, Saturation, VectorLogSink
+from pydrake.systems.primitives import Gain, LogVectorOutput, VectorLogSink
 
+from drake_exo.actuators import AddActuators
 from drake_exo.blf_adaptive_controller import BLFAdaptiveController
 from drake_exo.desired_trajectory import DesiredTrajectory
 from drake_exo.disturbance import DisturbanceSource
+from drake_exo.encoders import Encoders
 from drake_exo.exoskeleton import HANDLE_BODY, AddExoskeletonPlant, ExoskeletonPlant
 from drake_exo.human_force import AddHumanForce
 from drake_exo.impedance_model import ImpedanceModel
@@ -40,6 +42,9 @@ __all__ = ["BLOCKS", "ExoDiagram", "build_diagram"]
 
 #: The top-level blocks of Fig. 2, by system name.
 BLOCKS = ("human", "outer_loop", "inner_loop", "exoskeleton", "disturbance")
+#: Exported outputs that exist only when configured (``measured_state``: faulty encoders);
+#: ``log_periods`` may name them either way.
+OPTIONAL_OUTPUTS = ("measured_state",)
 
 
 @dataclasses.dataclass
@@ -132,17 +137,24 @@ def _build_inner_loop(scenario: Scenario, exo: ExoskeletonPlant, kinematics):
     controller = builder.AddNamedSystem(
         "controller",
         BLFAdaptiveController(scenario.controller, _nominal_plant(scenario), scenario.source))
-    limits = exo.geometry.effort_limits
-    actuators = builder.AddNamedSystem("actuators", Saturation(-limits, limits))
+    tau_command, tau = AddActuators(builder, scenario.actuators, exo.geometry.effort_limits)
     builder.Connect(interaction.get_output_port(), controller.GetInputPort("tau_e"))
-    builder.Connect(controller.GetOutputPort("tau"), actuators.get_input_port())
-    builder.ExportInput(controller.GetInputPort("state"), "state")
-    builder.ConnectToSame(controller.GetInputPort("state"), interaction.GetInputPort("state"))
+    builder.Connect(controller.GetOutputPort("tau"), tau_command)
+    if scenario.encoders.active:  # only then: ideal encoders add no system
+        encoders = builder.AddNamedSystem("encoders", Encoders(scenario.encoders, scenario.seed))
+        builder.ExportInput(encoders.get_input_port(), "state")
+        builder.Connect(encoders.get_output_port(), controller.GetInputPort("state"))
+        builder.Connect(encoders.get_output_port(), interaction.GetInputPort("state"))
+        builder.ExportOutput(encoders.get_output_port(), "measured_state")
+    else:
+        builder.ExportInput(controller.GetInputPort("state"), "state")
+        builder.ConnectToSame(controller.GetInputPort("state"),
+                              interaction.GetInputPort("state"))
     builder.ExportInput(controller.GetInputPort("reference"), "joint_reference")
     builder.ExportInput(interaction.GetInputPort("F_measured"), "F_measured")
     if controller.HasInputPort("f_dis"):
         builder.ExportInput(controller.GetInputPort("f_dis"), "f_dis_oracle")
-    builder.ExportOutput(actuators.get_output_port(), "tau")
+    builder.ExportOutput(tau, "tau")
     builder.ExportOutput(controller.GetOutputPort("tau"), "tau_command")
     builder.ExportOutput(interaction.get_output_port(), "tau_e")
     builder.ExportOutput(controller.GetOutputPort("diagnostics"), "diagnostics")
@@ -203,10 +215,13 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
         exports[name] = outer.GetOutputPort(name)
     for name in ("tau", "tau_command", "tau_e", "diagnostics", "adaptive_state"):
         exports[name] = inner.GetOutputPort(name)
+    if inner.HasOutputPort("measured_state"):
+        exports["measured_state"] = inner.GetOutputPort("measured_state")
     for name, port in exports.items():
         builder.ExportOutput(port, name)
     loggers = {name: LogVectorOutput(exports[name], builder, period)
-               for name, period in (log_periods or {}).items()}
+               for name, period in (log_periods or {}).items()
+               if name in exports or name not in OPTIONAL_OUTPUTS}
     diagram = builder.Build()
     diagram.set_name("drake_exo")
     return ExoDiagram(diagram=diagram, exo=exo, kinematics=kinematics, desired=desired,

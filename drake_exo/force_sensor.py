@@ -18,6 +18,21 @@ refreshed by a periodic discrete update; the filter output y is continuous state
 The deadband is continuous (an integrator with error control needs that): zero for
 |F| <= δ, a ramp 2(|F| − δ) on δ < |F| < 2δ, the identity for |F| >= 2δ. Forces above 2δ
 are read without the bias a plain soft threshold would leave.
+
+Faults (``faults``, all off by default; they need ``sampled: true``), at sample k, t_k = k T_s:
+
+    u_k = F_true(t_k − d T_s) + bias + drift · t_k + n_k + s_k,   d = round(delay / T_s)
+
+- transport delay: F_true reaches the sensor d samples late (zero before t = d T_s);
+- bias drift [N/s] per axis, growing linearly from t = 0;
+- spikes: with probability 1 − exp(−rate T_s) per sample (a Poisson process of ``rate``
+  [1/s]), s_k is a one-sample spike of norm ``spike_amplitude`` [N] in a uniformly drawn
+  direction of the (x, z) plane; s_k = 0 otherwise;
+- dropouts: with probability 1 − exp(−rate T_s) per sample a dropout starts and lasts
+  round(duration / T_s) samples, during which y_k is not updated (the output holds the last
+  sample taken before it).
+
+Their draws are, like the noise, a pure function of (seed, k), from their own stream.
 """
 
 import dataclasses
@@ -28,13 +43,50 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from drake_exo.config_io import ConfigError, check_nonnegative, check_positive
 
-__all__ = ["ForceSensor", "ForceSensorConfig", "deadband", "filter_time_constant",
-           "noise_samples"]
+__all__ = ["ForceSensor", "ForceSensorConfig", "ForceSensorFaults", "deadband",
+           "filter_time_constant", "noise_samples", "uniform_samples"]
 
 #: Stream id mixed into the seed so the sensor's noise is independent of other random
 #: sources seeded by the same scenario seed.
 _STREAM = 0x5E45
+_FAULT_STREAM = 0xFA17
 _BLOCK = 4096
+
+
+@dataclasses.dataclass
+class ForceSensorFaults:
+    """Scenario section ``human_force.sensor.faults`` (module docstring); all off (0) by
+    default, so a scenario without it runs exactly as before."""
+
+    #: Mean rate of one-sample spikes [1/s]; 0: none.
+    spike_rate: float = 0.0
+    #: Norm of a spike [N].
+    spike_amplitude: float = 0.0
+    #: Mean rate at which dropouts start [1/s]; 0: none.
+    dropout_rate: float = 0.0
+    #: Length of a dropout [s] (the last sample is held).
+    dropout_duration: float = 0.0
+    #: Bias drift per task axis (x, z) [N/s].
+    bias_drift: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0])
+    #: Transport delay of the measured force [s] (rounded to whole samples).
+    delay: float = 0.0
+
+    @property
+    def active(self) -> bool:
+        return bool((self.spike_rate > 0 and self.spike_amplitude > 0)
+                    or (self.dropout_rate > 0 and self.dropout_duration > 0)
+                    or any(v != 0 for v in self.bias_drift) or self.delay > 0)
+
+    def validate(self, source: str, prefix: str) -> None:
+        for name in ("spike_rate", "spike_amplitude", "dropout_rate", "dropout_duration",
+                     "delay"):
+            value = getattr(self, name)
+            check_nonnegative(source, f"{prefix}.{name}", value)
+            if not np.isfinite(value):
+                raise ConfigError(source, f"{prefix}.{name}", "must be finite")
+        if len(self.bias_drift) != 2 or not np.all(np.isfinite(self.bias_drift)):
+            raise ConfigError(source, f"{prefix}.bias_drift",
+                              f"needs 2 finite entries (x, z), got {self.bias_drift}")
 
 
 @dataclasses.dataclass
@@ -64,6 +116,8 @@ class ForceSensorConfig:
     #: F_measured = deadband(y_k) is held on [t_k, t_k + T_s). Noise driving a continuous 20 Hz
     #: filter makes error-controlled integrators take ~5 steps per sample; sampled costs one.
     sampled: bool = True
+    #: Faults injected into the sampled signal (module docstring); off by default.
+    faults: ForceSensorFaults = dataclasses.field(default_factory=ForceSensorFaults)
 
     def validate(self, source: str, prefix: str = "human_force.sensor") -> None:
         for name in ("noise_std", "bias"):
@@ -80,6 +134,10 @@ class ForceSensorConfig:
         for name in ("deadband", "cutoff_frequency"):
             if not np.isfinite(getattr(self, name)):
                 raise ConfigError(source, f"{prefix}.{name}", "must be finite")
+        self.faults.validate(source, f"{prefix}.faults")
+        if self.faults.active and not (self.enabled and self.sampled):
+            raise ConfigError(source, f"{prefix}.faults",
+                              "faults need an enabled, sampled sensor (sampled: true)")
 
 
 def deadband(force: np.ndarray, width: float) -> np.ndarray:
@@ -113,6 +171,12 @@ def noise_samples(seed: int, first: int, count: int) -> np.ndarray:
     return out
 
 
+def uniform_samples(seed: int, block: int) -> np.ndarray:
+    """Block ``block`` of the faults' stream: U[0, 1) samples, shape (_BLOCK, 3), columns
+    (spike?, spike direction, dropout?). A pure function of its arguments."""
+    return np.random.default_rng([_FAULT_STREAM, int(seed), int(block)]).random((_BLOCK, 3))
+
+
 class ForceSensor(LeafSystem):
     """Input ``F_true`` (2) [N] -> output ``F_measured`` (2) [N]; seeded, reproducible.
 
@@ -140,6 +204,9 @@ class ForceSensor(LeafSystem):
         if self._sampled:
             # Discrete state y_k = a y_{k−1} + (1 − a) u(t_k), a the ZOH pole of τ ẏ = u − y.
             self._a = math.exp(-period / self._tau) if self._tau is not None else 0.0
+            if config.faults.active:
+                self._declare_faults(config.faults, period)
+                return
             self.DeclareDiscreteState(2)
             self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._sample)
             self.DeclareVectorOutputPort("F_measured", 2, self._calc_held,
@@ -185,6 +252,60 @@ class ForceSensor(LeafSystem):
         u = self._input.Eval(context) + self._bias + self._noise_at(self._index(context))
         y = context.get_discrete_state_vector().value()
         discrete_state.set_value(self._a * y + (1.0 - self._a) * u)
+
+    # --- faults (sampled only; declared only when a fault is on) ---------------------------
+
+    def _declare_faults(self, faults: ForceSensorFaults, period: float) -> None:
+        """Discrete state [y (2), dropout samples left (1), F_true of the last d samples
+        (2d, newest first)]."""
+        self._p_spike = (1.0 - math.exp(-faults.spike_rate * period)
+                         if faults.spike_amplitude > 0 else 0.0)
+        self._spike = float(faults.spike_amplitude)
+        self._p_drop = (1.0 - math.exp(-faults.dropout_rate * period)
+                        if faults.dropout_duration > 0 else 0.0)
+        self._drop_len = max(1, round(faults.dropout_duration * self._rate))
+        self._drift = np.asarray(faults.bias_drift, dtype=float)
+        self._delay = round(faults.delay * self._rate)
+        self._fault_blocks: dict[int, np.ndarray] = {}
+        self.DeclareDiscreteState(3 + 2 * self._delay)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._sample_faulty)
+        self.DeclareVectorOutputPort("F_measured", 2, self._calc_held_faulty,
+                                     prerequisites_of_calc={self.xd_ticket()})
+
+    def _fault_draws(self, k: int) -> np.ndarray:
+        block, offset = divmod(k, _BLOCK)
+        table = self._fault_blocks.get(block)
+        if table is None:
+            table = self._fault_blocks[block] = uniform_samples(self._seed, block)
+        return table[offset]
+
+    def _sample_faulty(self, context, discrete_state) -> None:
+        x = context.get_discrete_state_vector().value()
+        k = self._index(context)
+        f_true = self._input.Eval(context)
+        y, left, history = x[:2], x[2], x[3:]
+        if self._delay:
+            delayed = history[-2:]
+            history = np.concatenate((f_true, history[:-2]))
+        else:
+            delayed = f_true
+        draw = self._fault_draws(k)
+        if left > 0.5:  # inside a dropout: the last sample is held
+            left -= 1.0
+        elif draw[2] < self._p_drop:  # a dropout starts: this sample is lost too
+            left = float(self._drop_len - 1)
+        else:
+            u = (delayed + self._bias + self._drift * context.get_time()
+                 + self._noise_at(k))
+            if draw[0] < self._p_spike:
+                angle = 2.0 * math.pi * draw[1]
+                u = u + self._spike * np.array([math.cos(angle), math.sin(angle)])
+            y = self._a * y + (1.0 - self._a) * u
+        discrete_state.set_value(np.concatenate((y, [left], history)))
+
+    def _calc_held_faulty(self, context, output: BasicVector) -> None:
+        output.SetFromVector(deadband(context.get_discrete_state_vector().value()[:2],
+                                      self._width))
 
     def _raw(self, context) -> np.ndarray:
         return (self._input.Eval(context) + self._bias

@@ -12,10 +12,12 @@ from pydrake.common.yaml import yaml_dump, yaml_load
 from pydrake.systems.analysis import SimulatorConfig
 
 from drake_exo import MODELS_DIR
+from drake_exo.actuators import ActuatorConfig
 from drake_exo.blf_adaptive_controller import ControllerConfig
 from drake_exo.config_io import ConfigError, check_nonnegative, check_positive, load_typed
 from drake_exo.desired_trajectory import DesiredTrajectoryConfig
 from drake_exo.disturbance import DisturbanceConfig
+from drake_exo.encoders import EncoderConfig
 from drake_exo.human_force import HumanForceConfig
 from drake_exo.impedance_model import ImpedanceConfig
 from drake_exo.subjects import SubjectConfig
@@ -46,6 +48,9 @@ class Scenario:
     controller: ControllerConfig = dataclasses.field(default_factory=ControllerConfig)
     disturbance: DisturbanceConfig = dataclasses.field(default_factory=DisturbanceConfig)
     simulator: SimulatorConfig = dataclasses.field(default_factory=_default_simulator)
+    #: Fault injection at the joint encoders and the drives (off by default).
+    encoders: EncoderConfig = dataclasses.field(default_factory=EncoderConfig)
+    actuators: ActuatorConfig = dataclasses.field(default_factory=ActuatorConfig)
     #: Simulated time [s].
     duration: float = 20.0
     #: z1(0) = q(0) − q_r*(0) [rad]: the plant starts this far from the reference. Theorem 5
@@ -71,7 +76,7 @@ class Scenario:
                               f"‖z1(0)‖ = {z1_norm:.4g} rad must be < k_d = "
                               f"{self.controller.k_d} rad (Theorem 5)")
         for name in ("subject", "desired_trajectory", "human_force", "reshaping", "impedance",
-                     "controller", "disturbance"):
+                     "controller", "disturbance", "encoders", "actuators"):
             section = getattr(self, name)
             if hasattr(section, "validate"):
                 section.validate(self.source)

@@ -21,7 +21,8 @@ __all__ = ["LOGGED_PORTS", "RunResult", "simulate", "simulator_config"]
 
 #: Exported ports of the Fig. 2 diagram that a run records.
 LOGGED_PORTS = ("state", "q_r", "qdot_r", "x_d", "x_r", "F_h", "F_measured", "tau",
-                "tau_command", "tau_e", "f_dis", "diagnostics", "residual", "gap")
+                "tau_command", "tau_e", "f_dis", "diagnostics", "residual", "gap",
+                "measured_state")  # the last only with faulty encoders (diagram.py)
 
 
 @dataclasses.dataclass

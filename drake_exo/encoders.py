@@ -1,0 +1,106 @@
+"""The joint encoders: the q, q̇ that the controller and τ_e = Jᵀ F_h see [rad, rad/s].
+
+    q_measured    = Δ · round(q / Δ) + n_q,k        Δ = ``quantization`` [rad per count]
+    q̇_measured    = q̇ + n_q̇,k
+
+with n_k ~ N(0, σ²) per joint, a pure function of (seed, k) held on [k T_s, (k+1) T_s),
+T_s = 1 / ``sample_rate`` (as the force sensor's noise). q̇ is not quantized: a drive's
+velocity estimate is filtered, so its error is modelled as noise.
+
+Off by default (every level 0): the diagram then wires the plant's state straight to the
+controller, without this system, so disabled encoders cost nothing per evaluation. The
+virtual human keeps reading the true state (its arm acts on the real handle); so does the
+barrier monitor (Theorem 5 is a claim about the true q).
+"""
+
+import dataclasses
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from drake_exo.config_io import ConfigError, check_nonnegative, check_positive
+
+__all__ = ["EncoderConfig", "Encoders", "encoder_noise", "quantize"]
+
+_STREAM = 0xE2C0
+_BLOCK = 4096
+
+
+@dataclasses.dataclass
+class EncoderConfig:
+    """Scenario section ``encoders``: faults of the joint measurements, off by default."""
+
+    #: Encoder resolution Δ [rad per count]; 0: ideal (e.g. 2π / 2¹⁴ ≈ 3.8e-4 for 14 bits).
+    quantization: float = 0.0
+    #: Standard deviation of the noise on q, per joint (shoulder, elbow) [rad].
+    noise_std_q: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0])
+    #: Standard deviation of the noise on q̇, per joint [rad/s].
+    noise_std_qdot: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0])
+    #: Rate at which the noise sample is refreshed [Hz]; the default is the force sensor's,
+    #: so both refresh at the same instants and the integrator stops once per sample.
+    sample_rate: float = 200.0
+
+    @property
+    def active(self) -> bool:
+        return bool(self.quantization > 0 or any(self.noise_std_q) or any(self.noise_std_qdot))
+
+    def validate(self, source: str, prefix: str = "encoders") -> None:
+        check_nonnegative(source, f"{prefix}.quantization", self.quantization)
+        for name in ("noise_std_q", "noise_std_qdot"):
+            values = getattr(self, name)
+            if len(values) != 2 or not np.all(np.isfinite(values)):
+                raise ConfigError(source, f"{prefix}.{name}",
+                                  f"needs 2 finite entries (shoulder, elbow), got {values}")
+            check_nonnegative(source, f"{prefix}.{name}", values)
+        check_positive(source, f"{prefix}.sample_rate", self.sample_rate)
+        if not np.isfinite(self.quantization):
+            raise ConfigError(source, f"{prefix}.quantization", "must be finite")
+
+
+def quantize(q: np.ndarray, resolution: float) -> np.ndarray:
+    """Δ · round(q / Δ) [rad]; q itself when Δ = 0."""
+    q = np.asarray(q, dtype=float)
+    return q.copy() if resolution <= 0 else resolution * np.round(q / resolution)
+
+
+def encoder_noise(seed: int, block: int) -> np.ndarray:
+    """Standard normal samples of block ``block``, shape (_BLOCK, 4): (q, q̇) per joint."""
+    return np.random.default_rng([_STREAM, int(seed), int(block)]).standard_normal((_BLOCK, 4))
+
+
+class Encoders(LeafSystem):
+    """Input ``state`` (4) [q; q̇] -> output ``measured_state`` (4); seeded, reproducible."""
+
+    def __init__(self, config: EncoderConfig, seed: int = 0):
+        super().__init__()
+        config.validate("<Encoders>")
+        self._delta = float(config.quantization)
+        self._std = np.r_[config.noise_std_q, config.noise_std_qdot].astype(float)
+        self._rate = float(config.sample_rate)
+        self._seed = int(seed)
+        self._blocks: dict[int, np.ndarray] = {}
+        self._input = self.DeclareVectorInputPort("state", 4)
+        prerequisites = {self._input.ticket()}
+        if np.any(self._std > 0):
+            self.DeclareDiscreteState(self._noise(0))
+            self.DeclarePeriodicDiscreteUpdateEvent(1.0 / self._rate, 0.0, self._refresh)
+            prerequisites.add(self.xd_ticket())
+        self.DeclareVectorOutputPort("measured_state", 4, self._calc,
+                                     prerequisites_of_calc=prerequisites)
+
+    def _noise(self, k: int) -> np.ndarray:
+        block, offset = divmod(k, _BLOCK)
+        table = self._blocks.get(block)
+        if table is None:
+            table = self._blocks[block] = encoder_noise(self._seed, block)
+        return self._std * table[offset]
+
+    def _refresh(self, context, discrete_state) -> None:
+        discrete_state.set_value(self._noise(round(context.get_time() * self._rate)))
+
+    def _calc(self, context, output: BasicVector) -> None:
+        x = self._input.Eval(context)
+        y = np.r_[quantize(x[:2], self._delta), x[2:]]
+        if context.num_discrete_state_groups():
+            y += context.get_discrete_state_vector().value()
+        output.SetFromVector(y)
