@@ -64,11 +64,12 @@ def AddActuators(builder: DiagramBuilder, config: ActuatorConfig,
         if lag:  # T τ̇_a = τ_sat − τ_a, τ = on(t) τ_a
             x = MakeVectorVariable(len(limits), "tau_a")
             faults = SymbolicVectorSystem(time=t, state=x, input=u,
-                                          dynamics=(u - x) / config.torque_lag, output=on * x)
+                                          dynamics=(u - x) / config.torque_lag,
+                                          output=[on * v for v in x])
         else:  # τ = on(t) τ_sat, one dummy state (module docstring)
             x = MakeVectorVariable(1, "dummy")
             faults = SymbolicVectorSystem(time=t, state=x, input=u, dynamics=[0.0 * x[0]],
-                                          output=on * u)
+                                          output=[on * v for v in u])
     faults = builder.AddNamedSystem("actuator_faults", faults)
     builder.Connect(saturation.get_output_port(), faults.get_input_port())
     return saturation.get_input_port(), faults.get_output_port()
