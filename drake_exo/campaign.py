@@ -13,7 +13,8 @@ Each run draws, from one ``numpy`` generator seeded by ``CampaignSpec.seed``:
   ~ U[0, e·k_d] [rad], inside the barrier as Theorem 5 requires;
 - then every entry of ``uniform`` (the draw spec): ``FIELD`` ~ U[low, high], in the order
   given — any scalar scenario field, e.g. the fault levels
-  ``human_force.sensor.faults.spike_rate`` or ``actuators.torque_lag``.
+  ``human_force.sensor.faults.spike_rate`` or ``actuators.torque_lag``; ``FIELD[n]`` draws
+  a list of n independent values (``human_force.sensor.faults.bias_drift[2]``).
 
 A run is described by ``FIELD=VALUE`` overrides of the scenario file (the same syntax as
 ``drake-exo simulate --set``), so workers rebuild their own diagram (pydrake objects do not
@@ -32,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["CampaignSpec", "make_tasks", "run_campaign", "run_key", "run_one",
+__all__ = ["CampaignSpec", "draw_values", "make_tasks", "run_campaign", "run_key", "run_one",
            "sample_overrides"]
 
 
@@ -82,12 +83,31 @@ def sample_overrides(spec: CampaignSpec, k_d: float, rng: np.random.Generator) -
                       f"rise_time: {spec.pulse_rise_time:.6g}}}")
     e_dir = rng.uniform(0.0, 2.0 * np.pi)
     e_norm = rng.uniform(0.0, spec.initial_error_fraction * k_d)
-    drawn = [f"{field}={rng.uniform(low, high):.6g}" for field, low, high in spec.uniform]
+    drawn = [_draw(field, low, high, rng) for field, low, high in spec.uniform]
     return [f"subject.mass_scale={m:.6g}", f"disturbance.amplitude={_pair(amp)}",
             f"disturbance.phase={_pair(phase)}", "human_force.kind=pulses",
             f"human_force.pulses=[{', '.join(pulses)}]",
             f"initial_joint_error={_pair(e_norm * np.array([np.cos(e_dir), np.sin(e_dir)]))}",
             *drawn, *spec.extra_overrides]
+
+
+def _draw(field: str, low: float, high: float, rng: np.random.Generator) -> str:
+    """``FIELD=v`` with v ~ U[low, high], or ``FIELD=[v1, ..]`` for ``FIELD[n]``."""
+    name, bracket, count = field.partition("[")
+    if not bracket:
+        return f"{field}={rng.uniform(low, high):.6g}"
+    values = rng.uniform(low, high, int(count.rstrip("]")))
+    return f"{name}=[{', '.join(f'{v:.6g}' for v in values)}]"
+
+
+def draw_values(record: dict, field: str) -> list[float] | None:
+    """The values a run drew for ``field`` of the draw spec (parsed from its overrides)."""
+    name = field.partition("[")[0]
+    for override in record["overrides"]:
+        key, _, value = override.partition("=")
+        if key == name:
+            return [float(v) for v in value.strip("[]").split(",")]
+    return None
 
 
 def run_key(scenario_text: str, duration: float, overrides: list[str]) -> str:

@@ -15,8 +15,8 @@ import csv
 import math
 from pathlib import Path
 
-__all__ = ["STATUSES", "Z95", "markdown", "plot_margins", "summarize_runs", "wilson_interval",
-           "write_csv"]
+__all__ = ["STATUSES", "Z95", "breakdown_by_draw", "markdown", "plot_margins", "summarize_runs",
+           "wilson_interval", "write_csv"]
 
 #: Two-sided 95 % standard normal quantile.
 Z95 = 1.959963984540054
@@ -94,6 +94,28 @@ def markdown(summary: dict, title: str, records: list[dict]) -> str:
             message = (r["message"].strip().splitlines() or [""])[0].replace("|", "\\|")
             lines.append(f"| {r['index']} | `{r['key']}` | {r['status']} | {message} | "
                          f"`{' '.join(r['overrides'])}` |")
+    return "\n".join(lines) + "\n"
+
+
+def breakdown_by_draw(records: list[dict], draws) -> str:
+    """Where the runs fail: for each drawn field (FIELD, low, high), the barrier's and all
+    claims' pass rates (Wilson 95 %) among runs whose level — the largest |value| drawn for
+    the field — is below, or at and above, half the largest possible level."""
+    from drake_exo.campaign import draw_values
+
+    lines = ["| drawn field | level | runs | barrier holds [Wilson 95 %] | "
+             "every claim holds [Wilson 95 %] |", "|---|---|---|---|---|"]
+    for field, low, high in draws:
+        mid = 0.5 * max(abs(low), abs(high))
+        levels = [(r, max(abs(v) for v in draw_values(r, field) or [0.0])) for r in records]
+        for label, group in ((f"< {mid:.3g}", [r for r, v in levels if v < mid]),
+                             (f">= {mid:.3g}", [r for r, v in levels if v >= mid])):
+            n = len(group)
+            barrier = sum(r["claims"].get(BARRIER, {}).get("status") == "pass" for r in group)
+            ok = sum(r["status"] == "ok" for r in group)
+            lines.append(f"| `{field}` | {label} | {n} | "
+                         f"{_rate(barrier / n if n else None, wilson_interval(barrier, n))} | "
+                         f"{_rate(ok / n if n else None, wilson_interval(ok, n))} |")
     return "\n".join(lines) + "\n"
 
 

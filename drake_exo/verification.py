@@ -420,16 +420,19 @@ def pdnn_claims(scenario: Scenario, s: dict) -> tuple[list[Claim], dict, dict]:
 # -- consistency -----------------------------------------------------------------------------
 
 def consistency_claims(scenario: Scenario, s: dict) -> list[Claim]:
-    """The controller's own diagnostics against (30), (32) recomputed from the signals."""
+    """The controller's own diagnostics against (30), (32) recomputed from the signals: from
+    the q it sees, which is the encoders' ``measured_state`` when they are faulty."""
     k_d = float(scenario.controller.k_d)
-    z1 = s["state"][:, :2] - s["q_r"]
+    seen = s["measured_state"] if "measured_state" in s else s["state"]
+    z1 = seen[:, :2] - s["q_r"]
     err_z1 = float(np.max(np.abs(_pair(s, "z1") - z1)))
     V1 = ly.blf_values(z1, k_d)
     finite = np.isfinite(V1)
     err_V1 = float(np.max(np.abs(_diag(s, "V1")[finite] - V1[finite])
                           / np.maximum(1.0, np.abs(V1[finite])))) if finite.any() else np.nan
     return [
-        claim("consistency.z1", "controller's logged z1 equals q − q_r* of the signals",
+        claim("consistency.z1", "controller's logged z1 equals q − q_r* of the signals "
+              "(q as measured)",
               "(30)", err_z1, "<=", 1e-9, "rad"),
         claim("consistency.V1", "controller's logged V1 equals (32) recomputed", "(32)",
               err_V1 if finite.all() else np.inf, "<=", 1e-9, "rad²"),

@@ -202,3 +202,15 @@ def test_a_campaign_can_draw_every_fault():
             assert low <= v <= high
         seen.append(values)
     assert len(set(seen)) == 5
+
+
+def test_consistency_claims_use_the_measured_state(encoder_faults):
+    from drake_exo.verification import consistency_claims
+
+    scenario = load_scenario("subject1", BASE)
+    claims = {c.id: c for c in consistency_claims(scenario, encoder_faults)}
+    assert claims["consistency.z1"].status == "pass"
+    assert claims["consistency.V1"].status == "pass"
+    truth_only = {k: v for k, v in encoder_faults.items() if k != "measured_state"}
+    claims = {c.id: c for c in consistency_claims(scenario, truth_only)}
+    assert claims["consistency.z1"].status == "fail"  # the controller did not see the truth

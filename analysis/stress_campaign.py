@@ -1,0 +1,106 @@
+"""Stress campaign: ≥ 500 short runs under model error, disturbance, pushes and faults.
+
+Each run of ``subject1`` (default 3 s) draws (drake_exo.campaign, seeded):
+
+- subject mass ±30 % (the controller keeps its nominal prior);
+- disturbance amplitude up to 2× the shipped one per joint ([2.0, 1.0] N·m), random phase;
+- two random pushes (onset U[0.2, 2.0] s, 5–15 N in a random direction, 0.8 s each);
+- initial error ‖z1(0)‖ up to 0.5 k_d;
+- every fault at a moderate level, each U[0, level]: sensor spikes (≤ 2 /s of ≤ 10 N),
+  dropouts (≤ 1 /s of ≤ 50 ms), bias drift (≤ 0.5 N/s per axis, either sign), transport delay
+  (≤ 20 ms); encoder quantization (≤ 1e-3 rad/count) and noise (q ≤ 5e-4 rad,
+  q̇ ≤ 0.02 rad/s); torque lag (≤ 20 ms) and one loss of actuation (≤ 50 ms, starting in
+  [0.5, 2.5] s).
+
+Runs go through the Dask path (``--scheduler ADDRESS`` or a local cluster), stream to
+OUT/runs.jsonl, and are never retried: a run whose barrier breaks is counted and its message
+kept. Writes OUT/campaign.md (barrier pass rate with its Wilson 95 % interval, worst margin,
+every claim's pass rate, the failing runs' messages), OUT/stress.md (that, plus wall time,
+workers and the pass rates by fault level: where the controller fails), OUT/margins.png.
+
+    python analysis/stress_campaign.py --out DIR [--runs 500] [--duration 3]
+        [--scheduler tcp://HOST:8786 | --workers N] [--resume]
+"""
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from drake_exo.campaign import CampaignSpec, run_campaign
+from drake_exo.campaign_report import breakdown_by_draw
+from drake_exo.config_io import ConfigError
+
+FAULTS = "human_force.sensor.faults."
+#: The draw spec: (FIELD, low, high), FIELD ~ U[low, high] per run.
+DRAWS = (
+    (f"{FAULTS}spike_rate", 0.0, 2.0),            # [1/s]
+    (f"{FAULTS}spike_amplitude", 0.0, 10.0),      # [N]
+    (f"{FAULTS}dropout_rate", 0.0, 1.0),          # [1/s]
+    (f"{FAULTS}dropout_duration", 0.0, 0.05),     # [s]
+    (f"{FAULTS}bias_drift[2]", -0.5, 0.5),        # [N/s] per axis
+    (f"{FAULTS}delay", 0.0, 0.02),                # [s]
+    ("encoders.quantization", 0.0, 1e-3),         # [rad/count]
+    ("encoders.noise_std_q[2]", 0.0, 5e-4),       # [rad]
+    ("encoders.noise_std_qdot[2]", 0.0, 0.02),    # [rad/s]
+    ("actuators.torque_lag", 0.0, 0.02),          # [s]
+    ("actuators.loss_start", 0.5, 2.5),           # [s]
+    ("actuators.loss_duration", 0.0, 0.05),       # [s]
+)
+
+
+def stress_spec(runs: int, duration: float, seed: int) -> CampaignSpec:
+    """The stress campaign of the module docstring."""
+    return CampaignSpec(scenario="subject1", runs=runs, duration=duration, seed=seed,
+                        mass_scale_spread=0.3, disturbance_amplitude=(2.0, 1.0),
+                        pulse_count=2, pulse_onset=(0.2, min(2.0, 0.7 * duration)),
+                        pulse_force=(5.0, 15.0), initial_error_fraction=0.5, uniform=DRAWS)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--runs", type=int, default=500)
+    parser.add_argument("--duration", type=float, default=3.0, help="per run [s]")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="a running Dask scheduler (default: a local cluster)")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="local cluster size (default: one worker per core)")
+    parser.add_argument("--resume", action="store_true")
+    parser.add_argument("--no-run-folders", action="store_true",
+                        help="keep only the records (remote workers without a shared OUT)")
+    parser.add_argument("--no-figures", action="store_true")
+    args = parser.parse_args(argv)
+    spec = stress_spec(args.runs, args.duration, args.seed)
+    start = time.perf_counter()
+    try:
+        summary = run_campaign(spec, args.out, scheduler=args.scheduler, workers=args.workers,
+                               resume=args.resume, keep_runs=not args.no_run_folders,
+                               figures=not args.no_figures)
+    except ConfigError as e:
+        print(f"stress_campaign: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"\nstress_campaign: interrupted; finished runs are in {args.out}/runs.jsonl: "
+              "rerun with --resume", file=sys.stderr)
+        return 130
+    wall = time.perf_counter() - start
+    records = json.loads((args.out / "campaign.json").read_text())["runs"]
+    executor = summary["executor"]
+    text = "\n".join([
+        f"# Stress campaign: {args.runs} runs of {args.duration} s (seed {args.seed})", "",
+        f"Wall time {wall / 60:.1f} min on {executor['workers']} Dask workers "
+        f"({executor['scheduler']}); the runs' own wall times add up to "
+        f"{sum(r['wall_time_s'] for r in records) / 60:.1f} worker-minutes.", "",
+        (args.out / "campaign.md").read_text().split("\n", 2)[2],
+        "## Pass rates by fault level", "",
+        breakdown_by_draw(records, DRAWS)])
+    (args.out / "stress.md").write_text(text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
