@@ -9,6 +9,7 @@ import dataclasses
 import math
 import sys
 import time
+from collections.abc import Callable
 
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
@@ -80,11 +81,13 @@ def simulator_config(scenario: Scenario, integrator: str | None = None,
 def simulate(scenario: Scenario, *, integrator: str | None = None,
              accuracy: float | None = None, log_period: float = 0.01,
              weights_log_period: float = 0.05, progress: bool = False,
-             duration: float | None = None) -> RunResult:
+             duration: float | None = None,
+             on_advance: Callable[[float], None] | None = None) -> RunResult:
     """Builds Fig. 2 for ``scenario`` and simulates it to ``duration`` (default: the
     scenario's). Signals are logged every ``log_period``; the controller's 1542 adaptive
     states every ``weights_log_period`` (as ``adaptive_state`` with times ``t_adaptive``).
-    Raises RuntimeError naming time and z1 if the barrier breaks."""
+    ``on_advance(t)`` is called after each of the 100 equal chunks of simulated time (e.g.
+    to sample memory use). Raises RuntimeError naming time and z1 if the barrier breaks."""
     periods = dict.fromkeys(LOGGED_PORTS, log_period)
     periods["adaptive_state"] = weights_log_period
     exo = build_diagram(scenario, periods)
@@ -119,6 +122,8 @@ def simulate(scenario: Scenario, *, integrator: str | None = None,
         for t in np.linspace(0.0, end, 101)[1:]:
             simulator.AdvanceTo(t)
             report.update(t)
+            if on_advance is not None:
+                on_advance(t)
     finally:
         report.close()
     wall = time.perf_counter() - wall_start
