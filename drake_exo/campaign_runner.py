@@ -55,6 +55,13 @@ class _RecordStream:
     """Appends one JSON line per record and fsyncs it: a record on disk is a finished run."""
 
     def __init__(self, path: Path):
+        # A line cut short by a crash (load_records skipped it) is dropped before appending,
+        # so the next record starts on a line of its own.
+        if path.exists():
+            data = path.read_bytes()
+            if data and not data.endswith(b"\n"):
+                with open(path, "r+b") as f:
+                    f.truncate(data.rfind(b"\n") + 1)
         self._file = open(path, "a")
 
     def append(self, record: dict) -> None:

@@ -200,3 +200,16 @@ def test_sigint_then_resume_completes_without_repeating(base_scenario, tmp_path)
     keys = [json.loads(line)["key"] for line in after]
     assert len(keys) == 6 and len(set(keys)) == 6  # every run once: none repeated
     assert json.loads((out / "campaign.json").read_text())["summary"]["runs"] == 6
+
+
+def test_a_record_cut_short_is_dropped_before_appending(tmp_path):
+    from drake_exo.campaign_runner import _RecordStream
+
+    path = tmp_path / "runs.jsonl"
+    path.write_text('{"key": "a", "index": 0}\n{"key": "b", "ind')  # crash mid-write
+    assert set(load_records(path)) == {"a"}
+    stream = _RecordStream(path)
+    stream.append({"key": "c", "index": 2})
+    stream.close()
+    assert set(load_records(path)) == {"a", "c"}
+    assert path.read_text().count("\n") == 2
