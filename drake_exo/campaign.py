@@ -134,6 +134,8 @@ def make_tasks(spec: CampaignSpec, out: Path | None) -> list[dict]:
         tasks.append(dict(index=i, key=key, scenario=str(path), scenario_text=text,
                           duration=spec.duration, overrides=overrides,
                           out=None if out is None else str(Path(out) / f"run_{i:04d}")))
+    if tasks:  # a bad --draw or --set field fails here, once, not in every worker
+        load_scenario(path, tasks[0]["overrides"])
     return tasks
 
 

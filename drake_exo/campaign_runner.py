@@ -145,9 +145,9 @@ def run_campaign(spec: CampaignSpec, out: Path, *, scheduler: str | None = None,
     """
     wall_start = time.perf_counter()
     out = Path(out)
+    tasks = make_tasks(spec, out / "runs" if keep_runs else None)  # validates the draws
     out.mkdir(parents=True, exist_ok=True)
     records_path = out / RECORDS
-    tasks = make_tasks(spec, out / "runs" if keep_runs else None)
     done = load_records(records_path)
     if done and not resume:
         raise ConfigError(str(records_path), "<file>",
