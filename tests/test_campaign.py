@@ -213,3 +213,10 @@ def test_a_record_cut_short_is_dropped_before_appending(tmp_path):
     stream.close()
     assert set(load_records(path)) == {"a", "c"}
     assert path.read_text().count("\n") == 2
+
+
+def test_a_bad_draw_field_fails_before_anything_is_written(tmp_path):
+    spec = CampaignSpec(runs=2, uniform=(("encoders.quantisation", 0.0, 1e-3),))
+    with pytest.raises(ConfigError, match="encoders.quantisation"):
+        run_campaign(spec, tmp_path / "mc", workers=1, progress=False)
+    assert not (tmp_path / "mc").exists()
