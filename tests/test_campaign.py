@@ -217,6 +217,22 @@ def test_a_record_cut_short_is_dropped_before_appending(tmp_path):
 
 def test_a_bad_draw_field_fails_before_anything_is_written(tmp_path):
     spec = CampaignSpec(runs=2, uniform=(("encoders.quantisation", 0.0, 1e-3),))
-    with pytest.raises(ConfigError, match="encoders.quantisation"):
+    with pytest.raises(ConfigError, match=r"encoders\.quantisation"):
         run_campaign(spec, tmp_path / "mc", workers=1, progress=False)
     assert not (tmp_path / "mc").exists()
+
+
+def test_progress_counts_runs_failures_and_eta():
+    import io
+
+    from drake_exo.campaign_runner import CampaignProgress
+
+    stream = io.StringIO()
+    bar = CampaignProgress(total=5, done=1, failed=1, stream=stream)  # one resumed failure
+    bar.start -= 20.0  # 20 s ago
+    bar.update(dict(index=3, status="ok", wall_time_s=1.0))
+    bar.update(dict(index=4, status="barrier_broken", wall_time_s=1.0))
+    last = stream.getvalue().splitlines()[-1]
+    assert "3/5 runs, 2 failed" in last
+    assert "ETA 0:20" in last  # 2 new runs in 20 s, 2 left
+    assert "run 4: barrier_broken" in last
