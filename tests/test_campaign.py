@@ -138,13 +138,17 @@ def dask_cluster():
             client.wait_for_workers(2, timeout=45)
         yield address
     finally:
-        for p in reversed(procs):
-            p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        # The workers (no nanny: no child processes) are killed outright, which is quick;
+        # then the scheduler is asked to stop.
+        for p in procs[1:]:
+            p.kill()
+            p.wait()
+        procs[0].terminate()
+        try:
+            procs[0].wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            procs[0].kill()
+            procs[0].wait()
 
 
 def test_scheduler_and_two_workers_match_the_local_run(dask_cluster, local_campaign,
