@@ -26,11 +26,13 @@ from collections.abc import Mapping
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
-from pydrake.systems.primitives import Gain, LogVectorOutput, Saturation, VectorLogSink
+from pydrake.systems.primitives import Gain, LogVectorOutput, VectorLogSink
 
+from drake_exo.actuators import AddActuators
 from drake_exo.blf_adaptive_controller import BLFAdaptiveController
 from drake_exo.desired_trajectory import DesiredTrajectory
 from drake_exo.disturbance import DisturbanceSource
+from drake_exo.encoders import Encoders
 from drake_exo.exoskeleton import HANDLE_BODY, AddExoskeletonPlant, ExoskeletonPlant
 from drake_exo.human_force import AddHumanForce
 from drake_exo.impedance_model import ImpedanceModel
@@ -46,10 +48,14 @@ __all__ = ["BLOCKS", "ExoDiagram", "build_diagram"]
 BLOCKS = {
     "human": ("human_force", "force_sensor"),
     "outer_loop": ("trajectory_reshaper", "impedance_model", "joint_reference"),
-    "inner_loop": ("interaction_torque", "controller", "actuators"),
+    "inner_loop": ("encoders", "interaction_torque", "controller", "actuators",
+                   "actuator_faults"),
     "exoskeleton": ("plant", "scene_graph", "handle_force", "minus_f_dis"),
     "disturbance": ("disturbance",),
 }
+#: Exported outputs that exist only when configured (``measured_state``: faulty encoders);
+#: ``log_periods`` may name them either way.
+OPTIONAL_OUTPUTS = ("measured_state",)
 
 
 @dataclasses.dataclass
@@ -134,16 +140,20 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
     controller = builder.AddNamedSystem(
         "controller",
         BLFAdaptiveController(scenario.controller, _nominal_plant(scenario), scenario.source))
-    limits = exo.geometry.effort_limits
-    actuators = builder.AddNamedSystem("actuators", Saturation(-limits, limits))
-    builder.Connect(state, interaction.GetInputPort("state"))
+    tau_command, tau = AddActuators(builder, scenario.actuators, exo.geometry.effort_limits)
+    measured_state = state
+    if scenario.encoders.active:  # only then: ideal encoders add no system
+        encoders = builder.AddNamedSystem("encoders", Encoders(scenario.encoders, scenario.seed))
+        builder.Connect(state, encoders.get_input_port())
+        measured_state = encoders.get_output_port()
+    builder.Connect(measured_state, interaction.GetInputPort("state"))
     builder.Connect(force.F_measured, interaction.GetInputPort("F_measured"))
     builder.Connect(interaction.get_output_port(), controller.GetInputPort("tau_e"))
-    builder.Connect(state, controller.GetInputPort("state"))
+    builder.Connect(measured_state, controller.GetInputPort("state"))
     builder.Connect(joints.GetOutputPort("joint_reference"),
                     controller.GetInputPort("reference"))
-    builder.Connect(controller.GetOutputPort("tau"), actuators.get_input_port())
-    builder.Connect(actuators.get_output_port(), plant.get_actuation_input_port())
+    builder.Connect(controller.GetOutputPort("tau"), tau_command)
+    builder.Connect(tau, plant.get_actuation_input_port())
 
     # disturbance: f_dis of (1).
     disturbance = builder.AddNamedSystem("disturbance", DisturbanceSource(scenario.disturbance))
@@ -156,7 +166,7 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
         "F_h": force.F_true,
         "F_measured": force.F_measured,
         "f_dis": disturbance.get_output_port(),
-        "tau": actuators.get_output_port(),
+        "tau": tau,
         "tau_command": controller.GetOutputPort("tau"),
         "tau_e": interaction.get_output_port(),
     }
@@ -168,10 +178,13 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
         exports[name] = joints.GetOutputPort(name)
     for name in ("diagnostics", "adaptive_state"):
         exports[name] = controller.GetOutputPort(name)
+    if measured_state is not state:
+        exports["measured_state"] = measured_state
     for name, port in exports.items():
         builder.ExportOutput(port, name)
     loggers = {name: LogVectorOutput(exports[name], builder, period)
-               for name, period in (log_periods or {}).items()}
+               for name, period in (log_periods or {}).items()
+               if name in exports or name not in OPTIONAL_OUTPUTS}
     diagram = builder.Build()
     diagram.set_name("drake_exo")
     return ExoDiagram(diagram=diagram, exo=exo, kinematics=kinematics, desired=desired,
