@@ -30,7 +30,9 @@ DEFAULT_SCENARIO = SCENARIOS_DIR / "subject1.yaml"
 
 
 def _default_simulator() -> SimulatorConfig:
-    return SimulatorConfig(integration_scheme="runge_kutta3", accuracy=1e-4,
+    # runge_kutta3 at 1e-3: over the first 6 s of subject1 the joints stay within 5.6e-7 rad
+    # of a run at 1e-7 (8.6e-8 at 1e-4) with 39 % fewer derivative evaluations (README).
+    return SimulatorConfig(integration_scheme="runge_kutta3", accuracy=1e-3,
                            max_step_size=0.01)
 
 
