@@ -9,7 +9,7 @@ def test_floor_run_in_a_child_process_reports_its_own_statistics():
     r = bm.run_isolated(bm.floor_run, 120.0, duration=0.2)
     assert r["status"] == "ok", r
     assert r["sim_time_s"] == 0.2 and r["wall_s"] > 0
-    assert r["stats"]["name"] == "runge_kutta3" and r["stats"]["accuracy"] == 1e-4
+    assert r["stats"]["name"] == "runge_kutta3" and r["stats"]["accuracy"] == 1e-3
     assert r["stats"]["steps"] >= 20  # max_step_size 0.01 over 0.2 s
     assert r["stats"]["derivative_evaluations"] >= r["stats"]["steps"]
     assert r["peak_rss_mb"] > 0
