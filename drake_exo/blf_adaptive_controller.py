@@ -45,6 +45,7 @@ from drake_exo.config_io import ConfigError
 from drake_exo.rbf import RBFLattice
 
 __all__ = [
+    "CONTROLLER_KINDS",
     "DIAGNOSTICS",
     "BLFAdaptiveController",
     "ControllerConfig",
@@ -56,6 +57,9 @@ __all__ = [
 
 _N = 2
 _JOINTS = ("shoulder", "elbow")
+
+#: Values of ``controller.kind`` (``baseline_controllers.make_controller``).
+CONTROLLER_KINDS = ("blf_nn", "pd_gravity", "computed_torque", "blf_fixed")
 
 #: Entry names of the ``diagnostics`` output, in order.
 DIAGNOSTICS = (
@@ -100,6 +104,9 @@ class ControllerConfig:
       observer loop and slow enough not to limit explicit integrator steps.
     """
 
+    #: Which inner-loop controller runs: "blf_nn" (this one, the paper's), or a baseline of
+    #: ``drake_exo.baseline_controllers``: "pd_gravity", "computed_torque", "blf_fixed".
+    kind: str = "blf_nn"
     #: k_d, the barrier on ‖z1‖ [rad] (32).
     k_d: float = 0.3
     #: K1 (36) [1/s].
@@ -203,7 +210,8 @@ def validate_gains(config: ControllerConfig, source: str = "<controller>") -> No
     if config.fit_samples < 1:
         raise ConfigError(source, "controller.fit_samples",
                           f"needs >= 1, got {config.fit_samples!r}")
-    options = {"observer_error": ("residual", "oracle"),
+    options = {"kind": CONTROLLER_KINDS,
+               "observer_error": ("residual", "oracle"),
                "initial_weights": ("nominal_fit", "zero"),
                "leakage_target": ("zero", "initial")}
     for name, allowed in options.items():

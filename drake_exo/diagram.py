@@ -24,6 +24,7 @@ import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import Gain, LogVectorOutput, Saturation, VectorLogSink
 
+from drake_exo.baseline_controllers import make_controller
 from drake_exo.blf_adaptive_controller import BLFAdaptiveController
 from drake_exo.desired_trajectory import DesiredTrajectory
 from drake_exo.disturbance import DisturbanceSource
@@ -129,9 +130,9 @@ def _nominal_plant(scenario: Scenario) -> ExoskeletonPlant:
 def _build_inner_loop(scenario: Scenario, exo: ExoskeletonPlant, kinematics):
     builder = DiagramBuilder()
     interaction = builder.AddNamedSystem("interaction_torque", InteractionTorque(kinematics))
-    controller = builder.AddNamedSystem(
+    controller = builder.AddNamedSystem(  # controller.kind: the BLF or a baseline
         "controller",
-        BLFAdaptiveController(scenario.controller, _nominal_plant(scenario), scenario.source))
+        make_controller(scenario.controller, _nominal_plant(scenario), scenario.source))
     limits = exo.geometry.effort_limits
     actuators = builder.AddNamedSystem("actuators", Saturation(-limits, limits))
     builder.Connect(interaction.get_output_port(), controller.GetInputPort("tau_e"))

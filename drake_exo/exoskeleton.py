@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from pydrake.geometry import Capsule, Sphere
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
@@ -89,15 +90,38 @@ def arm_geometry(plant: MultibodyPlant) -> ArmGeometry:
     )
 
 
-def _add_segment(plant: MultibodyPlant, model, segment: ArmSegment) -> None:
-    """Welds a human segment to its link: its centre of mass on the link axis (-z)."""
+#: Density [kg/m³] that sizes the subject's visual shapes (water, about that of a limb).
+_VISUAL_DENSITY = 1000.0
+#: Colour of the subject's segments (skin, translucent so the exoskeleton shows through).
+_SKIN = np.array([0.93, 0.75, 0.62, 0.45])
+
+
+def _add_segment(plant: MultibodyPlant, model, segment: ArmSegment,
+                 link_length: float) -> None:
+    """Welds a human segment to its link: its centre of mass on the link axis (-z).
+
+    Visual only (no collision, no effect on the dynamics): a segment whose centre of mass
+    lies inside the link is a capsule along the whole link, a segment at its end (the hand
+    on the handle) a sphere at its centre of mass, each sized from the segment's mass at
+    ``_VISUAL_DENSITY`` (so a heavier subject looks thicker).
+    """
     k = segment.radius_of_gyration
     # A slender segment: radius of gyration k about the two axes normal to the link.
     unit = UnitInertia(k**2, k**2, 1e-3 * k**2 + 1e-9)
     inertia = SpatialInertia(segment.mass, np.zeros(3), unit)
     body = plant.AddRigidBody(f"human_{segment.name}", model, inertia)
-    plant.WeldFrames(plant.GetFrameByName(segment.link), body.body_frame(),
-                     RigidTransform([0.0, 0.0, -segment.com_distance]))
+    X_link_body = RigidTransform([0.0, 0.0, -segment.com_distance])
+    plant.WeldFrames(plant.GetFrameByName(segment.link), body.body_frame(), X_link_body)
+    if segment.com_distance < link_length - 1e-9:
+        radius = np.sqrt(segment.mass / (_VISUAL_DENSITY * np.pi * link_length))
+        # Capsule centred on the link's midpoint, in the segment body's frame.
+        X_body_shape = RigidTransform([0.0, 0.0, segment.com_distance - 0.5 * link_length])
+        shape = Capsule(radius, link_length)
+    else:
+        radius = (3.0 * segment.mass / (4.0 * np.pi * _VISUAL_DENSITY)) ** (1.0 / 3.0)
+        X_body_shape, shape = RigidTransform(), Sphere(radius)
+    plant.RegisterVisualGeometry(body, X_body_shape, shape, f"human_{segment.name}_visual",
+                                 _SKIN)
 
 
 def AddExoskeletonPlant(builder: DiagramBuilder, subject: SubjectConfig,
@@ -115,8 +139,9 @@ def AddExoskeletonPlant(builder: DiagramBuilder, subject: SubjectConfig,
     parser.package_map().Add("drake_exo", str(MODELS_DIR))
     (model,) = parser.AddModels(str(model_path))
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base"))
-    segments = load_subject(subject, _link_lengths(plant), source)
+    lengths = _link_lengths(plant)
+    segments = load_subject(subject, lengths, source)
     for segment in segments:
-        _add_segment(plant, model, segment)
+        _add_segment(plant, model, segment, lengths[segment.link])
     plant.Finalize()
     return ExoskeletonPlant(plant=plant, geometry=arm_geometry(plant), segments=segments)

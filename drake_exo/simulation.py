@@ -79,11 +79,18 @@ def simulator_config(scenario: Scenario, integrator: str | None = None,
 def simulate(scenario: Scenario, *, integrator: str | None = None,
              accuracy: float | None = None, log_period: float = 0.01,
              weights_log_period: float = 0.05, progress: bool = False,
-             duration: float | None = None) -> RunResult:
+             duration: float | None = None, on_barrier: str = "raise") -> RunResult:
     """Builds Fig. 2 for ``scenario`` and simulates it to ``duration`` (default: the
     scenario's). Signals are logged every ``log_period``; the controller's 1542 adaptive
     states every ``weights_log_period`` (as ``adaptive_state`` with times ``t_adaptive``).
-    Raises RuntimeError naming time and z1 if the barrier breaks."""
+
+    ``on_barrier`` says what ‖z1‖ >= k_d at an accepted step does: "raise" (RuntimeError
+    naming time and z1), "stop" (the run ends there and returns what it logged) or
+    "continue" (the run goes on; for laws defined beyond the barrier, e.g. the PD
+    baselines). With "stop" and "continue", ``stats["barrier_break"]`` holds the first
+    violation's ``time`` and ``message`` (None if the barrier held)."""
+    if on_barrier not in ("raise", "stop", "continue"):
+        raise ValueError(f"on_barrier must be raise, stop or continue, got {on_barrier!r}")
     periods = dict.fromkeys(LOGGED_PORTS, log_period)
     periods["adaptive_state"] = weights_log_period
     exo = build_diagram(scenario, periods)
@@ -99,6 +106,7 @@ def simulate(scenario: Scenario, *, integrator: str | None = None,
     x_r_port = exo.impedance.GetOutputPort("x_r")
     impedance_context = exo.impedance.GetMyContextFromRoot(context)
     peak = {"z1": 0.0}
+    broken: dict = {}
 
     def monitor(root_context) -> EventStatus:
         # Theorem 5's barrier at every accepted step; the controller words the failure.
@@ -107,7 +115,13 @@ def simulate(scenario: Scenario, *, integrator: str | None = None,
         # the outer loop, since the integrator invalidates every cache at the next step.
         z1 = plant.GetPositions(plant_context) - inverse(x_r_port.Eval(impedance_context))
         peak["z1"] = max(peak["z1"], math.sqrt(z1 @ z1))
-        return controller.barrier_check(root_context.get_time(), z1)
+        status = controller.barrier_check(root_context.get_time(), z1)
+        if status.severity() == EventStatus.Severity.kFailed:
+            if not broken:
+                broken.update(time=root_context.get_time(), message=status.message())
+            if on_barrier == "continue":
+                return EventStatus.Succeeded()
+        return status
 
     simulator.set_monitor(monitor)
     end = scenario.duration if duration is None else duration
@@ -118,6 +132,10 @@ def simulate(scenario: Scenario, *, integrator: str | None = None,
         for t in np.linspace(0.0, end, 101)[1:]:
             simulator.AdvanceTo(t)
             report.update(t)
+    except RuntimeError:
+        if on_barrier != "stop" or not broken:
+            raise
+        end = context.get_time()  # stopped at the barrier: a result, not an error
     finally:
         report.close()
     wall = time.perf_counter() - wall_start
@@ -131,6 +149,8 @@ def simulate(scenario: Scenario, *, integrator: str | None = None,
         step_shrinkages_from_error_control=(
             integrator_.get_num_step_shrinkages_from_error_control()),
         sim_time_s=end, wall_time_s=wall)
+    if on_barrier != "raise":
+        stats["barrier_break"] = dict(broken) or None
     signals = {}
     for name, logger in exo.loggers.items():
         log = logger.FindLog(context)

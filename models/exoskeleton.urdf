@@ -38,6 +38,12 @@
       <geometry><cylinder radius="0.025" length="0.30"/></geometry>
       <material name="blue"><color rgba="0.2 0.35 0.8 1"/></material>
     </visual>
+    <!-- The elbow motor, on the joint axis (y). -->
+    <visual>
+      <origin xyz="0 0.04 -0.30" rpy="1.5708 0 0"/>
+      <geometry><cylinder radius="0.04" length="0.06"/></geometry>
+      <material name="grey"><color rgba="0.4 0.4 0.45 1"/></material>
+    </visual>
   </link>
 
   <link name="forearm">

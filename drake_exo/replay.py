@@ -1,0 +1,212 @@
+"""A 3D replay of a results folder in the browser: ``drake-exo replay RESULTS --out FILE``.
+
+The logged joint angles pose the exoskeleton-plus-subject plant (the same model the run
+simulated, with the subject's segments) in Drake's ``Meshcat``; a recording
+(``Meshcat.StartRecording``) keeps one frame per ``1/frame_rate`` s of simulated time, and
+``Meshcat.StaticHtml()`` writes it as one self-contained HTML file: the JavaScript viewer and
+every scene command are inlined (the commands as ``data:`` URLs), so the file opens offline.
+Its recording controls (Open Controls → Animations: play, pause, time) play the run.
+
+Drawn besides the plant (world x forward, z up, the motion in the x–z plane):
+
+- ``/replay/F_h``: an arrow from the handle along the true handle force F_h, its length
+  ``force_scale`` [m/N] · ‖F_h‖ (hidden below ``MIN_FORCE``);
+- ``/replay/x_d_star``, ``/replay/x_d``: the original desired path x_d* and the reshaped x_d
+  over the whole run as lines, and a marker on each at the current time.
+
+Replay reads logged signals only: it re-runs nothing.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import (
+    Cylinder,
+    Meshcat,
+    MeshcatCone,
+    MeshcatParams,
+    MeshcatVisualizer,
+    MeshcatVisualizerParams,
+    Rgba,
+    Role,
+    Sphere,
+)
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import DiagramBuilder
+
+from drake_exo.config_io import ConfigError
+from drake_exo.exoskeleton import HANDLE_BODY, AddExoskeletonPlant
+from drake_exo.scenario import Scenario
+
+__all__ = ["BACKGROUND", "MIN_FORCE", "open_meshcat", "record_replay", "replay_html",
+           "write_replay"]
+
+#: The scene's background colour (solid, so a screenshot can tell the drawn scene from it).
+BACKGROUND = (1.0, 1.0, 1.0)
+#: Forces below this norm [N] draw no arrow (the direction of a near-zero force is noise).
+MIN_FORCE = 0.2
+#: Drake's own Meshcat ports are tried first; then these, for a machine where those are taken.
+FALLBACK_PORTS = range(7100, 7200)
+
+_X_D_STAR_RGBA = Rgba(0.35, 0.35, 0.35, 1.0)
+_X_D_RGBA = Rgba(0.85, 0.1, 0.1, 1.0)
+_FORCE_RGBA = Rgba(0.1, 0.6, 0.15, 1.0)
+
+
+def open_meshcat(ports=FALLBACK_PORTS) -> Meshcat:
+    """A Meshcat server on localhost: Drake's default port range (7000-7099), else the first
+    free port of ``ports``. Raises RuntimeError naming the ranges if none is free."""
+    try:
+        return Meshcat(MeshcatParams(host="localhost"))
+    except RuntimeError:
+        pass
+    for port in ports:
+        try:
+            return Meshcat(MeshcatParams(host="localhost", port=port))
+        except RuntimeError:
+            continue
+    raise RuntimeError(f"no free port for Meshcat in 7000-7099 nor in {ports}")
+
+
+def _to_world(xz: np.ndarray) -> np.ndarray:
+    """Task-space points [x, z] (samples × 2) -> world points (3 × samples), y = 0."""
+    xz = np.atleast_2d(xz)
+    return np.vstack([xz[:, 0], np.zeros(len(xz)), xz[:, 1]])
+
+
+def _frames(t: np.ndarray, frame_rate: float) -> np.ndarray:
+    """Indices of the samples nearest to a 1/frame_rate grid over the run (last included)."""
+    grid = np.arange(t[0], t[-1] + 0.5 / frame_rate, 1.0 / frame_rate)
+    return np.unique(np.clip(np.searchsorted(t, grid - 1e-9), 0, len(t) - 1))
+
+
+def _set_view(meshcat: Meshcat) -> None:
+    """Solid background, no grid or axes, a side view of the sagittal plane."""
+    meshcat.SetProperty("/Background", "top_color", list(BACKGROUND))
+    meshcat.SetProperty("/Background", "bottom_color", list(BACKGROUND))
+    meshcat.SetProperty("/Grid", "visible", False)
+    meshcat.SetProperty("/Axes", "visible", False)
+    # Looking along +y (from the subject's right) at the middle of the workspace.
+    meshcat.SetCameraPose(np.array([0.15, -1.0, -0.15]), np.array([0.15, 0.0, -0.3]))
+
+
+def _arrow_objects(meshcat: Meshcat, shaft_radius: float) -> None:
+    """An arrow of unit shaft length along +z of ``/replay/F_h``: the shaft is scaled by the
+    ``scale`` property of ``/replay/F_h/shaft``, the head moved to its end."""
+    meshcat.SetObject("/replay/F_h/shaft/cylinder", Cylinder(shaft_radius, 1.0), _FORCE_RGBA)
+    meshcat.SetTransform("/replay/F_h/shaft/cylinder", RigidTransform([0.0, 0.0, 0.5]))
+    # MeshcatCone: apex at the origin, opening along +z; flipped so it points along +z.
+    meshcat.SetObject("/replay/F_h/head/cone",
+                      MeshcatCone(4 * shaft_radius, 2 * shaft_radius, 2 * shaft_radius),
+                      _FORCE_RGBA)
+    meshcat.SetTransform("/replay/F_h/head/cone",
+                         RigidTransform(RotationMatrix.MakeXRotation(np.pi),
+                                        [0.0, 0.0, 4 * shaft_radius]))
+
+
+def _aligning_z(direction: np.ndarray) -> RotationMatrix:
+    """A rotation taking +z to the unit vector ``direction`` (in the x–z plane: about y)."""
+    return RotationMatrix.MakeYRotation(float(np.arctan2(direction[0], direction[2])))
+
+
+def record_replay(meshcat: Meshcat, scenario: Scenario, signals: dict[str, np.ndarray],
+                  force_scale: float = 0.02, frame_rate: float = 50.0) -> int:
+    """Draws the run into ``meshcat`` and records it; returns the number of frames.
+
+    ``signals`` needs ``t``, ``state`` ([q; q̇]), ``F_h`` [N], ``x_d`` and ``x_d_star`` [m]
+    (as in ``signals.npz``). ``force_scale`` [m/N] sizes the force arrow.
+    """
+    missing = [k for k in ("t", "state", "F_h", "x_d", "x_d_star") if k not in signals]
+    if missing:
+        raise ConfigError("signals.npz", missing[0], "missing: not written by drake-exo "
+                          "simulate")
+    if not (np.isfinite(force_scale) and force_scale > 0):
+        raise ConfigError("--force-scale", "force_scale", f"needs > 0, got {force_scale!r}")
+    if not (np.isfinite(frame_rate) and frame_rate > 0):
+        raise ConfigError("--frame-rate", "frame_rate", f"needs > 0, got {frame_rate!r}")
+    builder = DiagramBuilder()
+    exo = AddExoskeletonPlant(builder, scenario.subject, scenario.source)
+    scene_graph = builder.GetSubsystemByName("scene_graph")
+    visualizer = MeshcatVisualizer.AddToBuilder(
+        builder, scene_graph, meshcat,
+        MeshcatVisualizerParams(role=Role.kIllustration, prefix="exoskeleton"))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant = exo.plant
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    handle = plant.GetBodyByName(HANDLE_BODY)
+
+    _set_view(meshcat)
+    meshcat.SetLine("/replay/x_d_star", _to_world(signals["x_d_star"]), 2.0, _X_D_STAR_RGBA)
+    meshcat.SetLine("/replay/x_d", _to_world(signals["x_d"]), 2.0, _X_D_RGBA)
+    meshcat.SetObject("/replay/x_d_star_now", Sphere(0.012), _X_D_STAR_RGBA)
+    meshcat.SetObject("/replay/x_d_now", Sphere(0.012), _X_D_RGBA)
+    _arrow_objects(meshcat, shaft_radius=0.006)
+
+    t, state, F_h = signals["t"], signals["state"], signals["F_h"]
+    x_d, x_star = _to_world(signals["x_d"]).T, _to_world(signals["x_d_star"]).T
+    frames = _frames(t, frame_rate)
+    meshcat.StartRecording(frame_rate, set_visualizations_while_recording=False)
+    rotation = RotationMatrix()
+    for i in frames:
+        time = float(t[i] - t[0])
+        context.SetTime(time)
+        plant.SetPositions(plant_context, state[i, :2])
+        diagram.ForcedPublish(context)  # the plant's poses, recorded at context time
+        meshcat.SetTransform("/replay/x_d_now", RigidTransform(x_d[i]), time)
+        meshcat.SetTransform("/replay/x_d_star_now", RigidTransform(x_star[i]), time)
+        force = np.array([F_h[i, 0], 0.0, F_h[i, 1]])
+        norm = float(np.linalg.norm(force))
+        shown = norm >= MIN_FORCE
+        if shown:
+            rotation = _aligning_z(force / norm)
+        length = force_scale * norm if shown else 1e-6
+        p_handle = plant.EvalBodyPoseInWorld(plant_context, handle).translation()
+        meshcat.SetTransform("/replay/F_h", RigidTransform(rotation, p_handle), time)
+        meshcat.SetProperty("/replay/F_h", "visible", shown, time)
+        meshcat.SetProperty("/replay/F_h/shaft", "scale", [1.0, 1.0, length], time)
+        meshcat.SetTransform("/replay/F_h/head", RigidTransform([0.0, 0.0, length]), time)
+    meshcat.StopRecording()
+    meshcat.PublishRecording()
+    del visualizer
+    return len(frames)
+
+
+def replay_html(scenario: Scenario, signals: dict[str, np.ndarray], **options) -> str:
+    """The standalone HTML of ``record_replay`` (options: force_scale, frame_rate)."""
+    meshcat = open_meshcat()
+    try:
+        record_replay(meshcat, scenario, signals, **options)
+        return meshcat.StaticHtml()
+    finally:
+        del meshcat
+
+
+def write_replay(html: str, out: str | Path) -> Path:
+    """Writes ``html`` to ``out`` atomically (a hidden temporary file renamed into place)."""
+    out = Path(out).resolve()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".partial", dir=out.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(html)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 would differ from the other results
+        os.replace(tmp, out)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return out
+
+
+def replay_results(results: str | Path, out: str | Path, **options) -> Path:
+    """``drake-exo replay``: the replay of a results folder, written to ``out``."""
+    from drake_exo.verification import load_results
+
+    scenario, signals = load_results(Path(results))
+    return write_replay(replay_html(scenario, signals, **options), out)
