@@ -1,4 +1,4 @@
-"""The ``drake-exo`` command: simulate, render the diagram, verify, list scenarios."""
+"""The ``drake-exo`` command: simulate, render the diagram, verify, replay, list scenarios."""
 
 import argparse
 import json
@@ -50,6 +50,12 @@ def _simulate(args) -> int:
             plot_run(signals, scenario.controller.k_d, writer.path / "figures",
                      title=scenario.description)
             render_diagram(result.exo.diagram, writer.path / "diagram.svg")
+        if args.replay:
+            from drake_exo.replay import replay_html, write_replay
+
+            signals = dict(result.signals)
+            signals.update(derived_signals(result))
+            write_replay(replay_html(scenario, signals), writer.path / "replay.html")
     except BaseException:
         writer.abort()
         raise
@@ -77,6 +83,15 @@ def _verify(args) -> int:
     return run_verification(args.results, args.out)
 
 
+def _replay(args) -> int:
+    from drake_exo.replay import replay_results
+
+    path = replay_results(args.results, args.out, force_scale=args.force_scale,
+                          frame_rate=args.frame_rate)
+    print(f"replay written to {path}", file=sys.stderr)
+    return 0
+
+
 def _list(args) -> int:
     for path in sorted(SCENARIOS_DIR.glob("*.yaml")):
         print(f"{path.stem:24s} {load_scenario(path).description}")
@@ -101,6 +116,8 @@ def make_parser() -> argparse.ArgumentParser:
                      help="simulated time [s] (overrides duration)")
     sim.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     sim.add_argument("--quiet", action="store_true", help="no progress line")
+    sim.add_argument("--replay", action="store_true",
+                     help="also write replay.html (a 3D replay in the browser)")
     sim.set_defaults(run=_simulate)
 
     dia = commands.add_parser("diagram", help="render the diagram with Graphviz")
@@ -118,6 +135,16 @@ def make_parser() -> argparse.ArgumentParser:
                      help="where to write verification.json, the report and plots "
                           "(default: RESULTS/verification)")
     ver.set_defaults(run=_verify)
+
+    rep = commands.add_parser(
+        "replay", help="write a standalone HTML 3D replay (Meshcat) of a results folder")
+    rep.add_argument("results", type=Path, help="a folder written by 'drake-exo simulate'")
+    rep.add_argument("--out", required=True, type=Path, help="the HTML file to write")
+    rep.add_argument("--force-scale", type=float, default=0.02,
+                     help="length of the F_h arrow per newton [m/N] (default 0.02)")
+    rep.add_argument("--frame-rate", type=float, default=50.0,
+                     help="recorded frames per simulated second (default 50)")
+    rep.set_defaults(run=_replay)
 
     lst = commands.add_parser("list", help="list the shipped scenarios")
     lst.set_defaults(run=_list)

@@ -11,8 +11,9 @@ Drawn besides the plant (world x forward, z up, the motion in the x–z plane):
 
 - ``/replay/F_h``: an arrow from the handle along the true handle force F_h, its length
   ``force_scale`` [m/N] · ‖F_h‖ (hidden below ``MIN_FORCE``);
-- ``/replay/x_d_star``, ``/replay/x_d``: the original desired path x_d* and the reshaped x_d
-  over the whole run as lines, and a marker on each at the current time.
+- ``/replay/x_d_star``, ``/replay/x_d``: the original desired path x_d* (grey; over the
+  scenario's whole duration, as planned) and the reshaped x_d (red; as run) as thin bands
+  (``ribbon``), and a marker on each at the current time.
 
 Replay reads logged signals only: it re-runs nothing.
 """
@@ -20,6 +21,8 @@ Replay reads logged signals only: it re-runs nothing.
 from __future__ import annotations
 
 import os
+import shutil
+import subprocess
 import tempfile
 from pathlib import Path
 
@@ -39,11 +42,13 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_exo.config_io import ConfigError
+from drake_exo.desired_trajectory import DesiredTrajectory
 from drake_exo.exoskeleton import HANDLE_BODY, AddExoskeletonPlant
 from drake_exo.scenario import Scenario
 
-__all__ = ["BACKGROUND", "MIN_FORCE", "open_meshcat", "record_replay", "replay_html",
-           "write_replay"]
+__all__ = ["BACKGROUND", "MIN_FORCE", "arrow_pose", "drawn_fraction", "find_chromium",
+           "frame_indices", "open_meshcat", "record_replay", "replay_html", "replay_results",
+           "ribbon", "screenshot", "set_view", "write_replay"]
 
 #: The scene's background colour (solid, so a screenshot can tell the drawn scene from it).
 BACKGROUND = (1.0, 1.0, 1.0)
@@ -78,20 +83,40 @@ def _to_world(xz: np.ndarray) -> np.ndarray:
     return np.vstack([xz[:, 0], np.zeros(len(xz)), xz[:, 1]])
 
 
-def _frames(t: np.ndarray, frame_rate: float) -> np.ndarray:
+def ribbon(xz: np.ndarray, width: float, y: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """A flat band of ``width`` [m] along the task-space path ``xz`` (samples × 2), in the
+    plane y = ``y``: (vertices 3 × 2n, faces 3 × 2(n − 1)) for ``Meshcat.SetTriangleMesh``.
+    (WebGL draws lines one pixel wide whatever their width; a band keeps its size.)"""
+    xz = np.asarray(xz, dtype=float)
+    keep = np.r_[True, np.any(np.abs(np.diff(xz, axis=0)) > 1e-12, axis=1)]
+    xz = xz[keep]
+    tangent = np.gradient(xz, axis=0) if len(xz) > 1 else np.array([[1.0, 0.0]])
+    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
+    normal = np.c_[-tangent[:, 1], tangent[:, 0]] * (0.5 * width)
+    n = len(xz)
+    points = np.empty((2 * n, 2))
+    points[0::2], points[1::2] = xz + normal, xz - normal
+    vertices = np.vstack([points[:, 0], np.full(2 * n, y), points[:, 1]])
+    i = np.arange(n - 1)
+    faces = np.hstack([np.vstack([2 * i, 2 * i + 1, 2 * i + 2]),
+                       np.vstack([2 * i + 1, 2 * i + 3, 2 * i + 2])]).astype(np.int32)
+    return vertices, faces
+
+
+def frame_indices(t: np.ndarray, frame_rate: float) -> np.ndarray:
     """Indices of the samples nearest to a 1/frame_rate grid over the run (last included)."""
     grid = np.arange(t[0], t[-1] + 0.5 / frame_rate, 1.0 / frame_rate)
     return np.unique(np.clip(np.searchsorted(t, grid - 1e-9), 0, len(t) - 1))
 
 
-def _set_view(meshcat: Meshcat) -> None:
+def set_view(meshcat: Meshcat) -> None:
     """Solid background, no grid or axes, a side view of the sagittal plane."""
     meshcat.SetProperty("/Background", "top_color", list(BACKGROUND))
     meshcat.SetProperty("/Background", "bottom_color", list(BACKGROUND))
     meshcat.SetProperty("/Grid", "visible", False)
     meshcat.SetProperty("/Axes", "visible", False)
     # Looking along +y (from the subject's right) at the middle of the workspace.
-    meshcat.SetCameraPose(np.array([0.15, -1.0, -0.15]), np.array([0.15, 0.0, -0.3]))
+    meshcat.SetCameraPose(np.array([0.2, -0.6, -0.22]), np.array([0.2, 0.0, -0.25]))
 
 
 def _arrow_objects(meshcat: Meshcat, shaft_radius: float) -> None:
@@ -108,9 +133,20 @@ def _arrow_objects(meshcat: Meshcat, shaft_radius: float) -> None:
                                         [0.0, 0.0, 4 * shaft_radius]))
 
 
-def _aligning_z(direction: np.ndarray) -> RotationMatrix:
-    """A rotation taking +z to the unit vector ``direction`` (in the x–z plane: about y)."""
-    return RotationMatrix.MakeYRotation(float(np.arctan2(direction[0], direction[2])))
+def arrow_pose(p_handle: np.ndarray, F_h: np.ndarray, force_scale: float,
+               previous: RotationMatrix | None = None
+               ) -> tuple[RigidTransform, float, bool]:
+    """(pose of ``/replay/F_h``, shaft length [m], shown) for the task force ``F_h`` [N]
+    ([F_x, F_z]) at the handle position ``p_handle`` (world, 3): the pose's +z points along
+    F_h, the length is ``force_scale`` ‖F_h‖. Below ``MIN_FORCE`` the arrow is hidden and
+    keeps the ``previous`` direction."""
+    force = np.array([F_h[0], 0.0, F_h[1]], dtype=float)
+    norm = float(np.linalg.norm(force))
+    if norm < MIN_FORCE:
+        return RigidTransform(previous or RotationMatrix(), p_handle), 1e-6, False
+    # About y by the angle from +z to F (a rotation about +y turns +z toward +x).
+    rotation = RotationMatrix.MakeYRotation(float(np.arctan2(force[0], force[2])))
+    return RigidTransform(rotation, p_handle), force_scale * norm, True
 
 
 def record_replay(meshcat: Meshcat, scenario: Scenario, signals: dict[str, np.ndarray],
@@ -140,16 +176,21 @@ def record_replay(meshcat: Meshcat, scenario: Scenario, signals: dict[str, np.nd
     plant_context = plant.GetMyMutableContextFromRoot(context)
     handle = plant.GetBodyByName(HANDLE_BODY)
 
-    _set_view(meshcat)
-    meshcat.SetLine("/replay/x_d_star", _to_world(signals["x_d_star"]), 2.0, _X_D_STAR_RGBA)
-    meshcat.SetLine("/replay/x_d", _to_world(signals["x_d"]), 2.0, _X_D_RGBA)
+    set_view(meshcat)
+    # x_d* wider and behind, x_d in front (the camera looks along +y): where they coincide
+    # the reshaped path shows with a grey rim.
+    # x_d* is known ahead: drawn over the scenario's whole duration (the plan); x_d as run.
+    plan = DesiredTrajectory(scenario.desired_trajectory).sample(
+        np.linspace(0.0, max(scenario.duration, float(signals["t"][-1])), 2001))
+    meshcat.SetTriangleMesh("/replay/x_d_star", *ribbon(plan, 0.008, 0.004), _X_D_STAR_RGBA)
+    meshcat.SetTriangleMesh("/replay/x_d", *ribbon(signals["x_d"], 0.004, -0.004), _X_D_RGBA)
     meshcat.SetObject("/replay/x_d_star_now", Sphere(0.012), _X_D_STAR_RGBA)
     meshcat.SetObject("/replay/x_d_now", Sphere(0.012), _X_D_RGBA)
     _arrow_objects(meshcat, shaft_radius=0.006)
 
     t, state, F_h = signals["t"], signals["state"], signals["F_h"]
     x_d, x_star = _to_world(signals["x_d"]).T, _to_world(signals["x_d_star"]).T
-    frames = _frames(t, frame_rate)
+    frames = frame_indices(t, frame_rate)
     meshcat.StartRecording(frame_rate, set_visualizations_while_recording=False)
     rotation = RotationMatrix()
     for i in frames:
@@ -159,14 +200,10 @@ def record_replay(meshcat: Meshcat, scenario: Scenario, signals: dict[str, np.nd
         diagram.ForcedPublish(context)  # the plant's poses, recorded at context time
         meshcat.SetTransform("/replay/x_d_now", RigidTransform(x_d[i]), time)
         meshcat.SetTransform("/replay/x_d_star_now", RigidTransform(x_star[i]), time)
-        force = np.array([F_h[i, 0], 0.0, F_h[i, 1]])
-        norm = float(np.linalg.norm(force))
-        shown = norm >= MIN_FORCE
-        if shown:
-            rotation = _aligning_z(force / norm)
-        length = force_scale * norm if shown else 1e-6
         p_handle = plant.EvalBodyPoseInWorld(plant_context, handle).translation()
-        meshcat.SetTransform("/replay/F_h", RigidTransform(rotation, p_handle), time)
+        pose, length, shown = arrow_pose(p_handle, F_h[i], force_scale, rotation)
+        rotation = pose.rotation()
+        meshcat.SetTransform("/replay/F_h", pose, time)
         meshcat.SetProperty("/replay/F_h", "visible", shown, time)
         meshcat.SetProperty("/replay/F_h/shaft", "scale", [1.0, 1.0, length], time)
         meshcat.SetTransform("/replay/F_h/head", RigidTransform([0.0, 0.0, length]), time)
@@ -210,3 +247,56 @@ def replay_results(results: str | Path, out: str | Path, **options) -> Path:
 
     scenario, signals = load_results(Path(results))
     return write_replay(replay_html(scenario, signals, **options), out)
+
+
+# -- looking at a replay: headless Chromium (the test, and the README's figure) ---------------
+
+def find_chromium() -> str | None:
+    """The path of a Chromium (Debian's ``chromium`` package) or Chrome, or None."""
+    for name in ("chromium", "chromium-browser", "google-chrome"):
+        path = shutil.which(name)
+        if path:
+            return path
+    return None
+
+
+def screenshot(html: str | Path, png: str | Path, size: tuple[int, int] = (1000, 700),
+               chromium: str | None = None, wait_ms: int = 8000, timeout: float = 180.0
+               ) -> Path:
+    """Loads ``html`` in headless Chromium with name resolution disabled (any network fetch
+    fails, so what renders is what the file holds) and saves a ``size`` screenshot.
+
+    ``wait_ms`` of virtual time lets the page's scripts run (and the recording play) first.
+    Raises RuntimeError with Chromium's output if no screenshot was written.
+    """
+    chromium = chromium or find_chromium()
+    if chromium is None:
+        raise RuntimeError("no Chromium found (Debian: apt-get install -y chromium)")
+    html, png = Path(html).resolve(), Path(png).resolve()
+    png.unlink(missing_ok=True)
+    with tempfile.TemporaryDirectory(prefix="drake_exo_chromium_") as profile:
+        command = [chromium, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+                   "--no-first-run", "--disable-background-networking",
+                   "--disable-component-update", "--disable-sync",
+                   f"--user-data-dir={profile}", "--host-resolver-rules=MAP * ~NOTFOUND",
+                   f"--virtual-time-budget={int(wait_ms)}", f"--screenshot={png}",
+                   f"--window-size={size[0]},{size[1]}", html.as_uri()]
+        run = subprocess.run(command, capture_output=True, text=True, timeout=timeout,
+                             check=False)
+    if not png.is_file():
+        raise RuntimeError(f"Chromium wrote no screenshot (exit {run.returncode}): "
+                           f"{run.stderr[-2000:]}")
+    return png
+
+
+def drawn_fraction(png: str | Path, background=BACKGROUND, tolerance: float = 8 / 255
+                   ) -> float:
+    """Fraction of the pixels of ``png`` whose colour differs from ``background`` (RGB in
+    [0, 1]) by more than ``tolerance`` in some channel: how much of the view is drawn."""
+    import matplotlib.image
+
+    rgb = matplotlib.image.imread(str(png))[..., :3].astype(float)
+    if rgb.max() > 1.0:  # 8-bit integers
+        rgb = rgb / 255.0
+    differs = np.any(np.abs(rgb - np.asarray(background, dtype=float)) > tolerance, axis=-1)
+    return float(np.mean(differs))

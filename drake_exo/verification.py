@@ -436,6 +436,19 @@ def consistency_claims(scenario: Scenario, s: dict) -> list[Claim]:
     ]
 
 
+def _baseline_lyapunov(scenario: Scenario, s: dict) -> tuple[list[Claim], dict, dict]:
+    """For a baseline controller: V1 (32) of its z1 only; Theorem 4's claims are n/a."""
+    kind = scenario.controller.kind
+    t = s["t"]
+    V1 = ly.blf_values(s["state"][:, :2] - s["q_r"], float(scenario.controller.k_d))
+    nan = np.full_like(t, np.nan)
+    series = dict(t=t, V1=V1, V2=nan, V3=nan, V3dot=nan, kappa=np.nan, Z=np.nan)
+    reason = (f"controller.kind = {kind}: Theorem 4 (V2, V3, (62), (66), the compact sets) "
+              f"is about the adaptive laws (45)-(48), which this baseline does not run")
+    return [not_available("theorem4.lyapunov", "V3 analysis of Theorem 4", "(54)-(68)",
+                          reason)], {}, series
+
+
 def verify(scenario: Scenario, signals: dict) -> Verification:
     """All claims on one run's scenario and signals (see the module docstring)."""
     claims, series = [], {}
@@ -444,7 +457,10 @@ def verify(scenario: Scenario, signals: dict) -> Verification:
     gains = gain_claims(scenario)
     claims += gains
     gains_ok = all(c.status == "pass" for c in gains)
-    lyap, quantities, series["lyapunov"] = lyapunov_claims(scenario, signals, gains_ok)
+    if getattr(scenario.controller, "kind", "blf_nn") == "blf_nn":
+        lyap, quantities, series["lyapunov"] = lyapunov_claims(scenario, signals, gains_ok)
+    else:  # a baseline (drake_exo.baseline_controllers): Theorem 4 is about (45)-(48)
+        lyap, quantities, series["lyapunov"] = _baseline_lyapunov(scenario, signals)
     claims += lyap
     pdnn, quantities["pdnn"], series["pdnn"] = pdnn_claims(scenario, signals)
     claims += pdnn
