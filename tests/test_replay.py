@@ -147,3 +147,11 @@ def test_frames_cover_the_run_at_the_frame_rate():
 def test_replay_of_a_folder_without_results_is_bad_input(tmp_path):
     assert main(["replay", str(tmp_path), "--out", str(tmp_path / "r.html")]) == 2
     assert not (tmp_path / "r.html").exists()
+
+
+def test_simulate_replay_writes_replay_html(tmp_path):
+    out = tmp_path / "run"
+    assert main(["simulate", "--duration", "0.2", "--no-figures", "--quiet", "--replay",
+                 "--out", str(out)]) == 0
+    html = (out / "replay.html").read_text()
+    assert html.startswith("<!DOCTYPE html>") and len(re.findall(r'fetch\("data:', html)) > 10
