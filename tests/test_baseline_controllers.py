@@ -69,14 +69,14 @@ def closed_loop(kind: str, reference: LeafSystem, f_dis=(0.0, 0.0)):
     diagram = builder.Build()
     simulator = Simulator(diagram)
     simulator.get_mutable_integrator().set_target_accuracy(1e-9)
-    return diagram, plant, controller, simulator, config
+    return plant, simulator, config
 
 
 def test_computed_torque_on_its_own_model_gives_the_linear_error_dynamics():
     """With M̂ = M, Ĉ = C, Ĝ = G and M_v exact, z̈1 + 2K1 ż1 + K1² z1 = 0: from z1(0) = e0,
     ż1(0) = 0, z1(t) = e0 (1 + K1 t) e^{−K1 t} (critically damped), while q_r moves."""
     reference = SineReference([0.3, -0.2], 2.0)
-    diagram, plant, controller, simulator, config = closed_loop("computed_torque", reference)
+    plant, simulator, config = closed_loop("computed_torque", reference)
     e0 = np.array([0.02, -0.03])
     context = simulator.get_mutable_context()
     plant_context = plant.GetMyMutableContextFromRoot(context)
@@ -96,8 +96,7 @@ def test_pd_gravity_settles_where_the_spring_balances_the_disturbance():
     K_p z1 = −f_dis (from (1) at rest)."""
     f_dis = np.array([1.0, -0.5])
     reference = SineReference([0.0, 0.0], 1.0)
-    diagram, plant, controller, simulator, config = closed_loop("pd_gravity", reference,
-                                                                 f_dis)
+    plant, simulator, config = closed_loop("pd_gravity", reference, f_dis)
     plant_context = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
     plant.SetPositions(plant_context, Q0)
     simulator.AdvanceTo(6.0)
@@ -160,7 +159,7 @@ def test_every_kind_runs_in_fig2_with_consistent_diagnostics(kind):
 
 
 def test_an_unknown_kind_is_bad_input(tmp_path):
-    with pytest.raises(ConfigError, match="controller.kind"):
+    with pytest.raises(ConfigError, match=r"controller\.kind"):
         load_scenario("subject1", ["controller.kind=lqr"])
     assert main(["simulate", "--set", "controller.kind=lqr", "--out",
                  str(tmp_path / "r")]) == 2
