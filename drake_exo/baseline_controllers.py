@@ -22,9 +22,11 @@ Gains, derived from the scenario's BLF gains (so one ``--set`` changes both cons
   damping of (43) about z1 = z2 = 0 without its model terms (Table II: 34 / 22 N·m/rad and
   3.3 / 2.1 N·m·s/rad). The bounded robust term Kr tanh(z2/ε) is left out: it adds at most
   Kr = 0.3 / 0.5 N·m.
-- Computed torque: K_p' = K1² [1/s²], K_v' = 2 K1 [1/s]: z1 critically damped at the rate K1
-  at which (35) makes z1 decay (100 s⁻² and 20 s⁻¹; times the arm's inertia ≈ 0.1-0.35
-  kg·m² that is a stiffness of the same order as the PD's).
+- Computed torque: K_p' = ω² [1/s²], K_v' = 2ω [1/s], z1 critically damped, with ω per joint
+  such that the stiffness M̂_ii K_p' equals the PD's K_p, M̂_ii the diagonal of the nominal
+  M at the middle of the joint ranges (subject 1: M̂_ii = 0.445 / 0.072 kg·m², so
+  K_p' = 76 / 306 s⁻², K_v' = 17 / 35 s⁻¹). With K1² and 2 K1 instead the elbow, whose
+  inertia is small, would be a third as stiff as the PD's.
 
 Diagnostics entries a baseline has no counterpart for are 0: the weight norms (pd_gravity,
 computed_torque; blf_fixed reports its frozen ones), f̂ and the torque residual (no observer)
@@ -65,10 +67,15 @@ def pd_gains(config: ControllerConfig) -> tuple[np.ndarray, np.ndarray]:
     return K2 * K1 + 1.0, K2.copy()
 
 
-def computed_torque_gains(config: ControllerConfig) -> tuple[np.ndarray, np.ndarray]:
-    """(K_p' [1/s²], K_v' [1/s]) = (K1², 2 K1): z1 critically damped at the rate K1."""
-    K1 = np.asarray(config.K1, float)
-    return K1 * K1, 2.0 * K1
+def computed_torque_gains(config: ControllerConfig, nominal) -> tuple[np.ndarray, np.ndarray]:
+    """(K_p' = ω² [1/s²], K_v' = 2ω [1/s]) with M̂_ii ω_i² = K_p,i of ``pd_gains``, M̂ the
+    nominal plant's mass matrix at the middle of the joint ranges (critically damped)."""
+    plant = nominal.plant
+    context = plant.CreateDefaultContext()
+    g = nominal.geometry
+    plant.SetPositions(context, 0.5 * (np.asarray(g.position_lower) + g.position_upper))
+    omega = np.sqrt(pd_gains(config)[0] / np.diag(plant.CalcMassMatrix(context)))
+    return omega * omega, 2.0 * omega
 
 
 def _diagnostics(z1, z2, k_d, norms, f_hat, residual, qdd_f, alpha1) -> np.ndarray:
@@ -194,7 +201,7 @@ class ComputedTorqueController(_WithPlantContext):
 
     def __init__(self, config: ControllerConfig, nominal):
         super().__init__(config, nominal)
-        self.K_p, self.K_v = computed_torque_gains(config)
+        self.K_p, self.K_v = computed_torque_gains(config, nominal)
         self._declare_ports(np.zeros(0), self.nothing_ticket())
 
     def _control(self, context, y, q_r, qdot_r, qddot_r, tau_e):

@@ -73,8 +73,8 @@ def closed_loop(kind: str, reference: LeafSystem, f_dis=(0.0, 0.0)):
 
 
 def test_computed_torque_on_its_own_model_gives_the_linear_error_dynamics():
-    """With M̂ = M, Ĉ = C, Ĝ = G and M_v exact, z̈1 + 2K1 ż1 + K1² z1 = 0: from z1(0) = e0,
-    ż1(0) = 0, z1(t) = e0 (1 + K1 t) e^{−K1 t} (critically damped), while q_r moves."""
+    """With M̂ = M, Ĉ = C, Ĝ = G and M_v exact, z̈1 + 2ω ż1 + ω² z1 = 0: from z1(0) = e0,
+    ż1(0) = 0, z1(t) = e0 (1 + ω t) e^{−ω t} (critically damped), while q_r moves."""
     reference = SineReference([0.3, -0.2], 2.0)
     plant, simulator, config = closed_loop("computed_torque", reference)
     e0 = np.array([0.02, -0.03])
@@ -83,12 +83,26 @@ def test_computed_torque_on_its_own_model_gives_the_linear_error_dynamics():
     q_r0, qdot_r0 = reference.at(0.0)
     plant.SetPositions(plant_context, q_r0 + e0)
     plant.SetVelocities(plant_context, qdot_r0)
-    K1 = np.asarray(config.K1)
-    for t in (0.1, 0.3, 0.8):
+    nominal = AddExoskeletonPlant(DiagramBuilder(), SubjectConfig())
+    K_p, K_v = computed_torque_gains(config, nominal)
+    omega = np.sqrt(K_p)
+    np.testing.assert_allclose(K_v, 2 * omega)
+    for t in (0.05, 0.15, 0.4):
         simulator.AdvanceTo(t)
         z1 = plant.GetPositions(plant_context) - reference.at(t)[0]
-        np.testing.assert_allclose(z1, e0 * (1 + K1 * t) * np.exp(-K1 * t), atol=2e-7)
-    np.testing.assert_allclose(computed_torque_gains(config), (K1**2, 2 * K1))
+        np.testing.assert_allclose(z1, e0 * (1 + omega * t) * np.exp(-omega * t), atol=2e-7)
+
+
+def test_computed_torque_is_as_stiff_as_the_pd_at_mid_range():
+    nominal = AddExoskeletonPlant(DiagramBuilder(), SubjectConfig())
+    config = ControllerConfig()
+    plant = nominal.plant
+    context = plant.CreateDefaultContext()
+    g = nominal.geometry
+    plant.SetPositions(context, (g.position_lower + g.position_upper) / 2)
+    K_p, _ = computed_torque_gains(config, nominal)
+    np.testing.assert_allclose(np.diag(plant.CalcMassMatrix(context)) * K_p,
+                               pd_gains(config)[0])
 
 
 def test_pd_gravity_settles_where_the_spring_balances_the_disturbance():
