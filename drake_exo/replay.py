@@ -47,8 +47,8 @@ from drake_exo.exoskeleton import HANDLE_BODY, AddExoskeletonPlant
 from drake_exo.scenario import Scenario
 
 __all__ = ["BACKGROUND", "MIN_FORCE", "arrow_pose", "drawn_fraction", "find_chromium",
-           "frame_indices", "open_meshcat", "record_replay", "replay_html", "replay_results",
-           "ribbon", "screenshot", "set_view", "write_replay"]
+           "frame_indices", "open_meshcat", "record_replay", "rendered_dom", "replay_html",
+           "replay_results", "ribbon", "screenshot", "set_view", "write_replay"]
 
 #: The scene's background colour (solid, so a screenshot can tell the drawn scene from it).
 BACKGROUND = (1.0, 1.0, 1.0)
@@ -260,33 +260,45 @@ def find_chromium() -> str | None:
     return None
 
 
-def screenshot(html: str | Path, png: str | Path, size: tuple[int, int] = (1000, 700),
-               chromium: str | None = None, wait_ms: int = 8000, timeout: float = 180.0
-               ) -> Path:
-    """Loads ``html`` in headless Chromium with name resolution disabled (any network fetch
-    fails, so what renders is what the file holds) and saves a ``size`` screenshot.
-
-    ``wait_ms`` of virtual time lets the page's scripts run (and the recording play) first.
-    Raises RuntimeError with Chromium's output if no screenshot was written.
-    """
+def _headless(html: Path, extra: list[str], chromium: str | None, wait_ms: int,
+              timeout: float) -> subprocess.CompletedProcess:
+    """Runs headless Chromium on ``html`` with a fresh profile and name resolution disabled
+    (any network fetch fails, so what renders is what the file holds)."""
     chromium = chromium or find_chromium()
     if chromium is None:
         raise RuntimeError("no Chromium found (Debian: apt-get install -y chromium)")
-    html, png = Path(html).resolve(), Path(png).resolve()
-    png.unlink(missing_ok=True)
     with tempfile.TemporaryDirectory(prefix="drake_exo_chromium_") as profile:
         command = [chromium, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
                    "--no-first-run", "--disable-background-networking",
                    "--disable-component-update", "--disable-sync",
                    f"--user-data-dir={profile}", "--host-resolver-rules=MAP * ~NOTFOUND",
-                   f"--virtual-time-budget={int(wait_ms)}", f"--screenshot={png}",
-                   f"--window-size={size[0]},{size[1]}", html.as_uri()]
-        run = subprocess.run(command, capture_output=True, text=True, timeout=timeout,
-                             check=False)
+                   f"--virtual-time-budget={int(wait_ms)}", *extra, Path(html).resolve().as_uri()]
+        return subprocess.run(command, capture_output=True, text=True, timeout=timeout,
+                              check=False)
+
+
+def screenshot(html: str | Path, png: str | Path, size: tuple[int, int] = (1000, 700),
+               chromium: str | None = None, wait_ms: int = 8000, timeout: float = 180.0
+               ) -> Path:
+    """Loads ``html`` in headless Chromium (no network) and saves a ``size`` screenshot.
+
+    ``wait_ms`` of virtual time lets the page's scripts run (and the recording play) first.
+    Raises RuntimeError with Chromium's output if no screenshot was written.
+    """
+    png = Path(png).resolve()
+    png.unlink(missing_ok=True)
+    run = _headless(Path(html), [f"--screenshot={png}", f"--window-size={size[0]},{size[1]}"],
+                    chromium, wait_ms, timeout)
     if not png.is_file():
         raise RuntimeError(f"Chromium wrote no screenshot (exit {run.returncode}): "
                            f"{run.stderr[-2000:]}")
     return png
+
+
+def rendered_dom(html: str | Path, chromium: str | None = None, wait_ms: int = 5000,
+                 timeout: float = 180.0) -> str:
+    """The page's DOM after its scripts ran (headless Chromium, no network)."""
+    return _headless(Path(html), ["--dump-dom"], chromium, wait_ms, timeout).stdout
 
 
 def drawn_fraction(png: str | Path, background=BACKGROUND, tolerance: float = 8 / 255

@@ -20,6 +20,7 @@ from drake_exo.replay import (
     find_chromium,
     frame_indices,
     open_meshcat,
+    rendered_dom,
     ribbon,
     screenshot,
     set_view,
@@ -106,6 +107,13 @@ def test_scene_is_drawn_in_chromium(html_file, chromium, tmp_path):
     del meshcat
     assert drawn_fraction(screenshot(empty, tmp_path / "empty.png", chromium=chromium)) < (
         DRAWN_THRESHOLD)
+
+
+def test_recording_is_playable_from_the_page(html_file, chromium):
+    """The viewer builds the recording's player (play, pause, reset, time) in the page."""
+    names = set(re.findall(r'<span class="property-name">([^<]*)</span>',
+                           rendered_dom(html_file, chromium=chromium)))
+    assert {"play", "pause", "reset", "time"} <= names, names
 
 
 def test_arrow_points_along_the_force_with_scaled_length():
