@@ -278,7 +278,7 @@ def _headless(html: Path, extra: list[str], chromium: str | None, wait_ms: int,
 
 
 def screenshot(html: str | Path, png: str | Path, size: tuple[int, int] = (1000, 700),
-               chromium: str | None = None, wait_ms: int = 8000, timeout: float = 180.0
+               chromium: str | None = None, wait_ms: int = 3000, timeout: float = 180.0
                ) -> Path:
     """Loads ``html`` in headless Chromium (no network) and saves a ``size`` screenshot.
 
@@ -295,7 +295,7 @@ def screenshot(html: str | Path, png: str | Path, size: tuple[int, int] = (1000,
     return png
 
 
-def rendered_dom(html: str | Path, chromium: str | None = None, wait_ms: int = 5000,
+def rendered_dom(html: str | Path, chromium: str | None = None, wait_ms: int = 2000,
                  timeout: float = 180.0) -> str:
     """The page's DOM after its scripts ran (headless Chromium, no network)."""
     return _headless(Path(html), ["--dump-dom"], chromium, wait_ms, timeout).stdout

@@ -99,14 +99,14 @@ def test_scene_is_drawn_in_chromium(html_file, chromium, tmp_path):
 
     blank = tmp_path / "blank.html"
     blank.write_text("<!DOCTYPE html><html><body></body></html>")
-    assert drawn_fraction(screenshot(blank, tmp_path / "blank.png", chromium=chromium)) < (
-        DRAWN_THRESHOLD)
+    assert drawn_fraction(screenshot(blank, tmp_path / "blank.png", chromium=chromium,
+                                     wait_ms=1000)) < DRAWN_THRESHOLD
     meshcat = open_meshcat()
     set_view(meshcat)  # the replay's background and camera, nothing drawn
     empty = write_replay(meshcat.StaticHtml(), tmp_path / "empty.html")
     del meshcat
-    assert drawn_fraction(screenshot(empty, tmp_path / "empty.png", chromium=chromium)) < (
-        DRAWN_THRESHOLD)
+    assert drawn_fraction(screenshot(empty, tmp_path / "empty.png", chromium=chromium,
+                                     wait_ms=1000)) < DRAWN_THRESHOLD
 
 
 def test_recording_is_playable_from_the_page(html_file, chromium):
