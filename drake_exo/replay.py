@@ -166,9 +166,8 @@ def record_replay(meshcat: Meshcat, scenario: Scenario, signals: dict[str, np.nd
         raise ConfigError("--frame-rate", "frame_rate", f"needs > 0, got {frame_rate!r}")
     builder = DiagramBuilder()
     exo = AddExoskeletonPlant(builder, scenario.subject, scenario.source)
-    scene_graph = builder.GetSubsystemByName("scene_graph")
-    visualizer = MeshcatVisualizer.AddToBuilder(
-        builder, scene_graph, meshcat,
+    MeshcatVisualizer.AddToBuilder(
+        builder, builder.GetSubsystemByName("scene_graph"), meshcat,
         MeshcatVisualizerParams(role=Role.kIllustration, prefix="exoskeleton"))
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
@@ -177,9 +176,9 @@ def record_replay(meshcat: Meshcat, scenario: Scenario, signals: dict[str, np.nd
     handle = plant.GetBodyByName(HANDLE_BODY)
 
     set_view(meshcat)
+    # x_d* is known ahead: drawn over the scenario's whole duration (the plan); x_d as run.
     # x_d* wider and behind, x_d in front (the camera looks along +y): where they coincide
     # the reshaped path shows with a grey rim.
-    # x_d* is known ahead: drawn over the scenario's whole duration (the plan); x_d as run.
     plan = DesiredTrajectory(scenario.desired_trajectory).sample(
         np.linspace(0.0, max(scenario.duration, float(signals["t"][-1])), 2001))
     meshcat.SetTriangleMesh("/replay/x_d_star", *ribbon(plan, 0.008, 0.004), _X_D_STAR_RGBA)
@@ -209,7 +208,6 @@ def record_replay(meshcat: Meshcat, scenario: Scenario, signals: dict[str, np.nd
         meshcat.SetTransform("/replay/F_h/head", RigidTransform([0.0, 0.0, length]), time)
     meshcat.StopRecording()
     meshcat.PublishRecording()
-    del visualizer
     return len(frames)
 
 
