@@ -53,7 +53,7 @@ class ExoDiagram:
     desired: DesiredTrajectory
     reshaper: TrajectoryReshaper
     impedance: ImpedanceModel
-    controller: BLFAdaptiveController
+    controller: BLFAdaptiveController  # or a baseline of baseline_controllers (controller.kind)
     q0: np.ndarray
     #: VectorLogSink per logged exported output (``build_diagram``'s ``log_periods``).
     loggers: dict[str, VectorLogSink] = dataclasses.field(default_factory=dict)
