@@ -163,3 +163,9 @@ def test_simulate_replay_writes_replay_html(tmp_path):
                  "--out", str(out)]) == 0
     html = (out / "replay.html").read_text()
     assert html.startswith("<!DOCTYPE html>") and len(re.findall(r'fetch\("data:', html)) > 10
+
+
+def test_meshcat_servers_open_side_by_side():
+    """Each replay takes a free port of its own (another test or viewer may hold one)."""
+    first, second = open_meshcat(), open_meshcat()
+    assert first.port() != second.port()
