@@ -31,7 +31,7 @@ from drake_exo.scenario import load_scenario
 from drake_exo.simulation import simulate
 
 #: A drawn scene covers more than this fraction of the view. Measured (1000 × 700): the
-#: short run below ≈ 5 %; a blank page 0; the viewer with nothing drawn 0.7 % (its
+#: short run below 6.0 %; a blank page 0; the viewer with nothing drawn 0.7 % (its
 #: "Open Controls" bar).
 DRAWN_THRESHOLD = 0.02
 #: A push from t = 0.1 s lasting past the end of the 0.6 s run, so the last frame (where the
