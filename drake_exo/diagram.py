@@ -29,6 +29,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import Gain, LogVectorOutput, VectorLogSink
 
 from drake_exo.actuators import AddActuators
+from drake_exo.baseline_controllers import make_controller
 from drake_exo.blf_adaptive_controller import BLFAdaptiveController
 from drake_exo.desired_trajectory import DesiredTrajectory
 from drake_exo.disturbance import DisturbanceSource
@@ -68,7 +69,7 @@ class ExoDiagram:
     desired: DesiredTrajectory
     reshaper: TrajectoryReshaper
     impedance: ImpedanceModel
-    controller: BLFAdaptiveController
+    controller: BLFAdaptiveController  # or a baseline of baseline_controllers (controller.kind)
     q0: np.ndarray
     #: VectorLogSink per logged exported output (``build_diagram``'s ``log_periods``).
     loggers: dict[str, VectorLogSink] = dataclasses.field(default_factory=dict)
@@ -137,9 +138,9 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
 
     # inner_loop: τ_e = Jᵀ F_measured, the BLF adaptive controller, actuator saturation.
     interaction = builder.AddNamedSystem("interaction_torque", InteractionTorque(kinematics))
-    controller = builder.AddNamedSystem(
+    controller = builder.AddNamedSystem(  # controller.kind: the BLF or a baseline
         "controller",
-        BLFAdaptiveController(scenario.controller, _nominal_plant(scenario), scenario.source))
+        make_controller(scenario.controller, _nominal_plant(scenario), scenario.source))
     tau_command, tau = AddActuators(builder, scenario.actuators, exo.geometry.effort_limits)
     measured_state = state
     if scenario.encoders.active:  # only then: ideal encoders add no system
