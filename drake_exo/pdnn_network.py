@@ -25,6 +25,7 @@ evaluations, radau1 379 / 3,045, implicit_euler 313 / 6,690, runge_kutta3 113,25
 """
 
 import dataclasses
+import time
 
 import numpy as np
 import scipy.interpolate
@@ -154,6 +155,9 @@ class WindowIntegrator:
         self.integrator_name, self.accuracy = integrator, accuracy
         #: Steps and field evaluations of the last call (benchmarks).
         self.last_steps = self.last_evaluations = 0
+        #: Totals over every call: windows, steps, evaluations, wall time [s] (diagnostics
+        #: for summary.json, not state: the trajectories live in the callers' windows).
+        self.totals = dict(windows=0, steps=0, evaluations=0, wall_s=0.0)
 
     def _record(self, context):
         self._samples.append((context.get_time(),
@@ -172,6 +176,7 @@ class WindowIntegrator:
         self._simulator.Initialize()
         integrator = self._simulator.get_mutable_integrator()
         integrator.ResetStatistics()
+        start_wall = time.perf_counter()
         self._simulator.AdvanceTo(duration)
         self.last_steps = integrator.get_num_steps_taken()
         self.last_evaluations = integrator.get_num_derivative_evaluations()
@@ -181,4 +186,10 @@ class WindowIntegrator:
         # Initialize and a zero-length step may record one time twice: keep the last sample.
         keep = np.append(np.diff(times) > 0.0, True)
         times, values = times[keep], values[keep]
-        return PdnnTrajectory.through(times, values)
+        trajectory = PdnnTrajectory.through(times, values)
+        totals = self.totals
+        totals["windows"] += 1
+        totals["steps"] += self.last_steps
+        totals["evaluations"] += self.last_evaluations
+        totals["wall_s"] += time.perf_counter() - start_wall
+        return trajectory

@@ -28,7 +28,7 @@ __all__ = ["SUMMARY_KEYS", "ResultsWriter", "derived_signals", "summarize"]
 
 SUMMARY_KEYS = ("scenario", "sim_time_s", "wall_time_s", "real_time_factor", "integrator",
                 "max_z1_norm", "k_d", "rms_error_rad", "max_abs_torque", "human_effort",
-                "pdnn_max_gap", "versions")
+                "pdnn_max_gap", "pdnn_integration", "versions")
 
 
 def _versions() -> dict:
@@ -82,8 +82,24 @@ def summarize(result: RunResult) -> dict:
         max_abs_torque=np.max(np.abs(s["tau"]), axis=0).tolist(),
         human_effort=float(np.trapezoid(force_sq, t)),
         pdnn_max_gap=pdnn_max_gap(result),
+        pdnn_integration=pdnn_integration(result),
         versions=_versions(),
     )
+
+
+def pdnn_integration(result: RunResult) -> dict:
+    """How the PDNN was integrated: the mode and, per window, its own Simulator's steps,
+    field evaluations and wall time [ms] (per_window; zeros without a window)."""
+    integrator = result.exo.reshaper.window_integrator
+    out = dict(mode=result.scenario.reshaping.pdnn_integration)
+    if integrator is not None:
+        totals = integrator.totals
+        windows = max(totals["windows"], 1)
+        out.update(integrator=integrator.integrator_name, accuracy=integrator.accuracy,
+                   windows=totals["windows"], steps_per_window=totals["steps"] / windows,
+                   evaluations_per_window=totals["evaluations"] / windows,
+                   ms_per_window=1e3 * totals["wall_s"] / windows)
+    return out
 
 
 def latch_times(latch_time: np.ndarray) -> np.ndarray:
