@@ -155,6 +155,12 @@ class ControllerConfig:
         validate_gains(self, source)
 
 
+#: Largest ``rbf_centres_q``: 6 gives 2,304 C nodes per joint; 40 crashed the weight fit.
+MAX_RBF_CENTRES_Q = 6
+#: Largest ``fit_samples`` (3,000 by default; 10⁸ ran for hours).
+MAX_FIT_SAMPLES = 50_000
+
+
 def _vector(source: str, name: str, value, size: int = _N) -> np.ndarray:
     v = np.asarray(value, dtype=float).ravel()
     if v.size != size:
@@ -197,12 +203,20 @@ def validate_gains(config: ControllerConfig, source: str = "<controller>") -> No
     if not (np.isfinite(config.rbf_centre_fraction) and config.rbf_centre_fraction >= 0):
         raise ConfigError(source, "controller.rbf_centre_fraction",
                           f"needs >= 0, got {config.rbf_centre_fraction!r}")
-    if not (isinstance(config.rbf_centres_q, int) and config.rbf_centres_q >= 1):
+    if not (isinstance(config.rbf_centres_q, int)
+            and 1 <= config.rbf_centres_q <= MAX_RBF_CENTRES_Q):
         raise ConfigError(source, "controller.rbf_centres_q",
-                          f"needs an integer >= 1, got {config.rbf_centres_q!r}")
-    if config.fit_samples < 1:
+                          f"needs an integer in [1, {MAX_RBF_CENTRES_Q}] (the C network has "
+                          f"64·n² nodes and the weight fit a (64·n²)² matrix), got "
+                          f"{config.rbf_centres_q!r}")
+    if not 1 <= config.fit_samples <= MAX_FIT_SAMPLES:
         raise ConfigError(source, "controller.fit_samples",
-                          f"needs >= 1, got {config.fit_samples!r}")
+                          f"needs an integer in [1, {MAX_FIT_SAMPLES}] (the fit evaluates the "
+                          f"model once per sample in Python), got {config.fit_samples!r}")
+    if not config.filter_time_constant >= 1e-4:
+        raise ConfigError(source, "controller.filter_time_constant",
+                          f"needs >= 1e-4 s (a faster filter stalls the integrator), got "
+                          f"{config.filter_time_constant!r}")
     options = {"observer_error": ("residual", "oracle"),
                "initial_weights": ("nominal_fit", "zero"),
                "leakage_target": ("zero", "initial")}

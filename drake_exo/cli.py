@@ -2,17 +2,34 @@
 
 import argparse
 import json
+import signal
 import sys
+import threading
 from pathlib import Path
 
-from drake_exo.config_io import ConfigError
+from drake_exo.config_io import COMMAND_LINE, ConfigError
 from drake_exo.kinematics import WorkspaceError
-from drake_exo.scenario import SCENARIOS_DIR, load_scenario
+from drake_exo.scenario import (
+    INTEGRATION_SCHEMES,
+    SCENARIOS_DIR,
+    blame_overrides,
+    load_scenario,
+)
 
-__all__ = ["main"]
+__all__ = ["Terminated", "main"]
 
 EXIT_FAILED = 1  # the run or a verified claim failed
 EXIT_BAD_INPUT = 2  # a bad scenario, file or argument
+EXIT_INTERRUPTED = 130  # Ctrl-C (128 + SIGINT)
+EXIT_TERMINATED = 143  # SIGTERM (128 + SIGTERM)
+
+
+class Terminated(BaseException):
+    """Raised by the SIGTERM handler, so the same cleanup runs as for Ctrl-C."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
 
 
 def _add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
@@ -33,15 +50,26 @@ def _simulate(args) -> int:
     from drake_exo.simulation import simulate
 
     scenario = load_scenario(args.scenario, args.overrides)
+    options = {}  # field -> the option that set it, for messages
     if args.duration is not None:
         scenario.duration = args.duration
-        scenario.validate()
-    writer = ResultsWriter(args.out)
+        options["duration"] = f"--duration {args.duration:g}"
+    if args.integrator is not None:
+        scenario.simulator.integration_scheme = args.integrator
+        options["simulator.integration_scheme"] = f"--integrator {args.integrator}"
+    if args.accuracy is not None:
+        scenario.simulator.accuracy = args.accuracy
+        options["simulator.accuracy"] = f"--accuracy {args.accuracy:g}"
+    if options:
+        try:
+            scenario.validate()
+        except ConfigError as e:
+            raise blame_overrides(e, options) from None
+    writer = ResultsWriter(args.out, overwrite=args.overwrite)
     try:
         print(f"simulating {scenario.source} for {scenario.duration} s "
               f"-> {writer.out}", file=sys.stderr)
-        result = simulate(scenario, integrator=args.integrator, accuracy=args.accuracy,
-                          progress=not args.quiet)
+        result = simulate(scenario, progress=not args.quiet)
         summary = summarize(result)
         writer.write(result, summary)
         if not args.no_figures:
@@ -65,8 +93,15 @@ def _diagram(args) -> int:
     from drake_exo.diagram import build_diagram
     from drake_exo.rendering import render_diagram
 
+    out = Path(args.out)
+    if args.out.strip() == "" or out.suffix not in (".svg", ".png"):
+        raise ConfigError(COMMAND_LINE, "--out", f"{args.out!r}: the diagram is written as "
+                          "FILE.svg or FILE.png (the suffix picks the format)")
+    if out.is_dir():
+        raise ConfigError(COMMAND_LINE, "--out", f"{out} is a folder; name a FILE.svg or "
+                          "FILE.png")
     scenario = load_scenario(args.scenario, args.overrides)
-    path = render_diagram(build_diagram(scenario).diagram, args.out, args.depth)
+    path = render_diagram(build_diagram(scenario).diagram, out, args.depth)
     print(f"diagram written to {path}", file=sys.stderr)
     return 0
 
@@ -74,7 +109,7 @@ def _diagram(args) -> int:
 def _verify(args) -> int:
     from drake_exo.verification import run_verification
 
-    return run_verification(args.results, args.out)
+    return run_verification(args.results, args.out, overwrite=args.overwrite)
 
 
 def _list(args) -> int:
@@ -92,9 +127,15 @@ def make_parser() -> argparse.ArgumentParser:
 
     sim = commands.add_parser("simulate", help="run a scenario and write a results folder")
     _add_scenario_arguments(sim)
-    sim.add_argument("--out", required=True, type=Path, help="results folder to write")
-    sim.add_argument("--integrator", default=None,
-                     help="Drake integration scheme (overrides simulator.integration_scheme)")
+    sim.add_argument("--out", required=True,
+                     help="results folder to write: a new or empty folder, or an earlier "
+                          "results folder with --overwrite (nothing else is ever replaced)")
+    sim.add_argument("--overwrite", action="store_true",
+                     help="replace OUT if it is an earlier drake-exo results folder")
+    sim.add_argument("--integrator", default=None, choices=INTEGRATION_SCHEMES,
+                     metavar="NAME",
+                     help="Drake integration scheme (overrides simulator.integration_scheme): "
+                          f"one of {', '.join(INTEGRATION_SCHEMES)}")
     sim.add_argument("--accuracy", default=None, type=float,
                      help="integrator accuracy (overrides simulator.accuracy)")
     sim.add_argument("--duration", default=None, type=float,
@@ -105,7 +146,7 @@ def make_parser() -> argparse.ArgumentParser:
 
     dia = commands.add_parser("diagram", help="render the diagram with Graphviz")
     _add_scenario_arguments(dia)
-    dia.add_argument("--out", required=True, type=Path, help="FILE.svg or FILE.png")
+    dia.add_argument("--out", required=True, help="FILE.svg or FILE.png")
     dia.add_argument("--depth", type=int, default=2, choices=(1, 2),
                      help="1: top-level blocks only; 2: one level deeper (default)")
     dia.set_defaults(run=_diagram)
@@ -114,9 +155,12 @@ def make_parser() -> argparse.ArgumentParser:
         "verify", help="check the paper's stability claims on a results folder "
                        "(exit 1 if any claim fails)")
     ver.add_argument("results", type=Path, help="a folder written by 'drake-exo simulate'")
-    ver.add_argument("--out", type=Path, default=None,
+    ver.add_argument("--out", default=None,
                      help="where to write verification.json, the report and plots "
-                          "(default: RESULTS/verification)")
+                          "(default: RESULTS/verification, replaced at each verify); a new "
+                          "or empty folder, or an earlier report with --overwrite")
+    ver.add_argument("--overwrite", action="store_true",
+                     help="replace --out if it is an earlier drake-exo output folder")
     ver.set_defaults(run=_verify)
 
     lst = commands.add_parser("list", help="list the shipped scenarios")
@@ -125,7 +169,14 @@ def make_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = make_parser().parse_args(argv)
+    """The command; returns its exit code: 0, 1 (the run or a claim failed), 2 (bad input),
+    130 (Ctrl-C) or 143 (SIGTERM). Interrupted runs leave nothing behind."""
+    try:
+        args = make_parser().parse_args(argv)
+    except SystemExit as e:  # argparse's usage errors (exit 2) and --help (exit 0)
+        return e.code if isinstance(e.code, int) else EXIT_BAD_INPUT
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main_thread else None
     try:
         return args.run(args)
     except (ConfigError, OSError) as e:
@@ -134,3 +185,12 @@ def main(argv: list[str] | None = None) -> int:
     except (RuntimeError, WorkspaceError) as e:
         print(f"drake-exo: the run failed: {e}", file=sys.stderr)
         return EXIT_FAILED
+    except KeyboardInterrupt:
+        print("\ndrake-exo: interrupted (Ctrl-C); nothing was written", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Terminated:
+        print("drake-exo: terminated (SIGTERM); nothing was written", file=sys.stderr)
+        return EXIT_TERMINATED
+    finally:
+        if in_main_thread:
+            signal.signal(signal.SIGTERM, previous)

@@ -8,21 +8,83 @@ against the schema so that an unknown key or a wrong type is reported with its d
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 import typing
 from pathlib import Path
 
 from pydrake.common.yaml import yaml_dump, yaml_load, yaml_load_typed
 
-__all__ = ["ConfigError", "check_nonnegative", "check_positive", "load_typed"]
+__all__ = ["COMMAND_LINE", "ConfigError", "check_finite", "check_nonnegative", "check_positive",
+           "load_typed", "read_text"]
+
+#: The ``source`` of a value given on the command line (``--duration``, ``--out``, ...).
+COMMAND_LINE = "command line"
 
 
 class ConfigError(ValueError):
-    """A configuration file or value is invalid; the message names file, field and reason."""
+    """A configuration file or value is invalid; the message names file, field and reason.
+
+    A ``field`` that starts with ``--`` is a command-line option and is worded as one.
+    """
 
     def __init__(self, source: str, field: str, reason: str):
         self.source, self.field, self.reason = source, field, reason
-        super().__init__(f"{source}: field '{field}': {reason}")
+        what = f"option {field}" if field.startswith("--") else f"field '{field}'"
+        super().__init__(f"{source}: {what}: {reason}")
+
+
+class _DuplicateKeyError(Exception):
+    pass
+
+
+def _check_duplicate_keys(text: str) -> None:
+    """Raises _DuplicateKeyError(message) at the first mapping that repeats a key: Drake's
+    ``yaml_load`` keeps the last value silently, so PyYAML's composer (a dependency of drake
+    itself) walks the node tree, which still holds every key with its line."""
+    import yaml
+
+    try:
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.YAMLError:
+        return  # Drake's reader words the syntax error
+    stack = [root] if root is not None else []
+    while stack:
+        node = stack.pop()
+        if isinstance(node, yaml.MappingNode):
+            seen = {}
+            for key, value in node.value:
+                name = getattr(key, "value", None)
+                if isinstance(name, str):
+                    if name in seen:
+                        raise _DuplicateKeyError(
+                            f"duplicate key '{name}' on line {key.start_mark.line + 1} "
+                            f"(first on line {seen[name] + 1})")
+                    seen[name] = key.start_mark.line
+                stack.append(value)
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend(node.value)
+
+
+def read_text(path: str | Path, source: str | None = None) -> str:
+    """The UTF-8 text of ``path`` (a UTF-8 byte-order mark is dropped).
+
+    Raises:
+        ConfigError: naming the file: no such file, unreadable, or not UTF-8 text.
+    """
+    source = str(path) if source is None else source
+    if not Path(path).is_file():
+        raise ConfigError(source, "<file>", "no such file")
+    try:
+        raw = Path(path).read_bytes()
+    except OSError as e:
+        raise ConfigError(source, "<file>", f"cannot read: {e.strerror or e}") from None
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        line = raw[: e.start].count(b"\n") + 1
+        raise ConfigError(source, "<file>", f"not UTF-8 text: byte 0x{raw[e.start]:02x} on "
+                          f"line {line} (save the file as UTF-8)") from None
 
 
 def _fields_of(schema) -> dict[str, object] | None:
@@ -102,41 +164,84 @@ def _check(schema, data, path: str, source: str) -> None:
 
 
 def load_typed(schema, *, filename: str | Path | None = None, data: str | None = None,
-               defaults=None):
+               defaults=None, source: str | None = None):
     """Loads ``schema`` from a YAML file or string, checking keys and types first.
 
+    ``source`` names where a string came from in messages (default ``<string>``). Duplicate
+    keys are refused; a file holding only comments is an empty mapping (all defaults).
+
     Raises:
-        ConfigError: naming the file (or ``<string>``), the dotted field and the reason.
+        ConfigError: naming the file (or ``source``), the dotted field and the reason.
     """
-    source = str(filename) if filename is not None else "<string>"
+    if source is None:
+        source = str(filename) if filename is not None else "<string>"
     if filename is not None:
-        if not Path(filename).is_file():
-            raise ConfigError(source, "<file>", "no such file")
-        data = Path(filename).read_text()
+        data = read_text(filename, source)
     try:
         raw = yaml_load(data=data) if data.strip() else {}
     except Exception as e:
-        raise ConfigError(source, "<file>", f"not valid YAML: {e}") from None
-    raw = raw if raw is not None else {}
+        reason = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise ConfigError(source, "<file>", f"not valid YAML: {reason}") from None
+    try:
+        _check_duplicate_keys(data)
+    except _DuplicateKeyError as e:
+        raise ConfigError(source, "<file>", str(e)) from None
+    if raw is None:  # only comments
+        raw, data = {}, "{}"
     _check(schema, raw, "", source)
-    if typing.get_origin(schema) is dict:
-        _, item = typing.get_args(schema)
-        return {key: yaml_load_typed(schema=item, data=yaml_dump(value))
-                for key, value in raw.items()}
-    return yaml_load_typed(schema=schema, data=data or "{}", defaults=defaults)
+    try:
+        if typing.get_origin(schema) is dict:
+            _, item = typing.get_args(schema)
+            return {key: yaml_load_typed(schema=item, data=yaml_dump(value))
+                    for key, value in raw.items()}
+        return yaml_load_typed(schema=schema, data=data or "{}", defaults=defaults)
+    except RuntimeError as e:  # a value Drake's reader refuses after our schema walk
+        reason = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise ConfigError(source, "<file>", f"not a valid {getattr(schema, '__name__', 'file')}"
+                          f": {reason}") from None
 
 
-def check_positive(source: str, field: str, value) -> None:
-    """Raises ConfigError unless every entry of ``value`` is > 0."""
-    values = value if isinstance(value, (list, tuple)) else [value]
-    for v in values:
+def _entries(value) -> list:
+    return list(value) if isinstance(value, (list, tuple)) else [value]
+
+
+def check_finite(source: str, field: str, value) -> None:
+    """Raises ConfigError unless every entry of ``value`` is a finite number."""
+    for v in _entries(value):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ConfigError(source, field, f"must be a finite number, got {value!r}")
+
+
+def _check_bounds(source: str, field: str, value, allow_inf: bool, minimum, maximum,
+                  unit: str) -> None:
+    for v in _entries(value):
+        if math.isinf(v) and allow_inf and v > 0:
+            continue
+        if not math.isfinite(v):
+            raise ConfigError(source, field, f"must be finite, got {value!r}")
+        if minimum is not None and v < minimum:
+            raise ConfigError(source, field, f"must be >= {minimum:g}{unit}, got {value!r}")
+        if maximum is not None and v > maximum:
+            raise ConfigError(source, field, f"must be <= {maximum:g}{unit}, got {value!r}")
+
+
+def check_positive(source: str, field: str, value, *, allow_inf: bool = False,
+                   minimum: float | None = None, maximum: float | None = None,
+                   unit: str = "") -> None:
+    """Raises ConfigError unless every entry of ``value`` is finite and > 0 (and within
+    [``minimum``, ``maximum``] when given). NaN is always refused; +inf only with
+    ``allow_inf``, for fields whose docstring gives inf a meaning."""
+    for v in _entries(value):
         if not v > 0:
             raise ConfigError(source, field, f"must be > 0, got {value!r}")
+    _check_bounds(source, field, value, allow_inf, minimum, maximum, unit)
 
 
-def check_nonnegative(source: str, field: str, value) -> None:
-    """Raises ConfigError unless every entry of ``value`` is >= 0."""
-    values = value if isinstance(value, (list, tuple)) else [value]
-    for v in values:
+def check_nonnegative(source: str, field: str, value, *, allow_inf: bool = False,
+                      maximum: float | None = None, unit: str = "") -> None:
+    """Raises ConfigError unless every entry of ``value`` is finite and >= 0 (and at most
+    ``maximum`` when given); see ``check_positive`` for ``allow_inf``."""
+    for v in _entries(value):
         if not v >= 0:
             raise ConfigError(source, field, f"must be >= 0, got {value!r}")
+    _check_bounds(source, field, value, allow_inf, None, maximum, unit)

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from drake_exo.config_io import ConfigError, check_nonnegative, check_positive
+from drake_exo.config_io import ConfigError, check_finite, check_nonnegative, check_positive
 
 __all__ = ["DesiredTrajectory", "DesiredTrajectoryConfig"]
 
@@ -35,6 +35,8 @@ class DesiredTrajectoryConfig:
             if len(getattr(self, name)) != 2:
                 raise ConfigError(source, f"desired_trajectory.{name}",
                                   f"needs 2 entries (x, z), got {getattr(self, name)}")
+        for name in ("start", "phase"):
+            check_finite(source, f"desired_trajectory.{name}", getattr(self, name))
         check_nonnegative(source, "desired_trajectory.amplitude", self.amplitude)
         check_positive(source, "desired_trajectory.period", self.period)
         check_nonnegative(source, "desired_trajectory.ramp_time", self.ramp_time)

@@ -25,6 +25,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import Gain, LogVectorOutput, Saturation, VectorLogSink
 
 from drake_exo.blf_adaptive_controller import BLFAdaptiveController
+from drake_exo.config_io import ConfigError
 from drake_exo.desired_trajectory import DesiredTrajectory
 from drake_exo.disturbance import DisturbanceSource
 from drake_exo.exoskeleton import HANDLE_BODY, AddExoskeletonPlant, ExoskeletonPlant
@@ -32,7 +33,7 @@ from drake_exo.human_force import AddHumanForce
 from drake_exo.impedance_model import ImpedanceModel
 from drake_exo.interaction import HandleForce, InteractionTorque
 from drake_exo.joint_reference import JointReference
-from drake_exo.kinematics import ArmKinematics
+from drake_exo.kinematics import ArmKinematics, WorkspaceError
 from drake_exo.scenario import Scenario
 from drake_exo.trajectory_reshaper import TrajectoryReshaper
 
@@ -152,6 +153,26 @@ def _build_inner_loop(scenario: Scenario, exo: ExoskeletonPlant, kinematics):
     return diagram, controller
 
 
+def _reachable_start(scenario: Scenario, desired: DesiredTrajectory,
+                     kinematics: ArmKinematics) -> np.ndarray:
+    """q0 = Ω⁻¹(x_d*(0)), after checking that x_d*(t) stays in the workspace over the run
+    (sampled every 10 ms, at most 20,001 points): a path out of reach is a bad scenario
+    (ConfigError), not a failed run."""
+    field = "desired_trajectory.start"
+    times = np.linspace(0.0, scenario.duration, min(20001, int(scenario.duration / 0.01) + 2))
+    for t in times:
+        try:
+            q = kinematics.inverse(desired(float(t))[0])
+        except WorkspaceError as e:
+            if t > 0.0:
+                field = "desired_trajectory"
+            raise ConfigError(scenario.source, field,
+                              f"x_d*(t = {t:.2f} s) is out of reach: {e}") from None
+        if t == 0.0:
+            q0 = q
+    return q0
+
+
 def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = None
                   ) -> ExoDiagram:
     """Fig. 2 for ``scenario``: every system named, the useful ports exported by name.
@@ -170,7 +191,7 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
     builder = DiagramBuilder()
     exo_diagram, exo = _build_exoskeleton(scenario)
     kinematics = ArmKinematics(*exo.geometry.lengths)
-    q0 = kinematics.inverse(desired(0.0)[0])
+    q0 = _reachable_start(scenario, desired, kinematics)
     exoskeleton = builder.AddNamedSystem("exoskeleton", exo_diagram)
     human = builder.AddNamedSystem("human", _build_human(scenario, desired, kinematics))
     outer_diagram, reshaper, impedance = _build_outer_loop(scenario, desired, kinematics)

@@ -113,8 +113,14 @@ def AddExoskeletonPlant(builder: DiagramBuilder, subject: SubjectConfig,
     plant, _ = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.0), builder)
     parser = Parser(plant)
     parser.package_map().Add("drake_exo", str(MODELS_DIR))
-    (model,) = parser.AddModels(str(model_path))
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base"))
+    try:
+        (model,) = parser.AddModels(str(model_path))
+        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base"))
+    except (RuntimeError, ValueError) as e:  # Drake's parser words what is wrong
+        reason = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise ConfigError(source, "subject.model",
+                          f"{model_path} is not a usable exoskeleton model (URDF or SDFormat "
+                          f"with a 'base' link): {reason}") from None
     segments = load_subject(subject, _link_lengths(plant), source)
     for segment in segments:
         _add_segment(plant, model, segment)

@@ -76,7 +76,9 @@ class ForceSensorConfig:
         check_nonnegative(source, f"{prefix}.noise_std", self.noise_std)
         check_nonnegative(source, f"{prefix}.deadband", self.deadband)
         check_nonnegative(source, f"{prefix}.cutoff_frequency", self.cutoff_frequency)
-        check_positive(source, f"{prefix}.sample_rate", self.sample_rate)
+        # Above 100 kHz the sensor's discrete updates would stall a run.
+        check_positive(source, f"{prefix}.sample_rate", self.sample_rate, maximum=1e5,
+                       unit=" Hz")
         for name in ("deadband", "cutoff_frequency"):
             if not np.isfinite(getattr(self, name)):
                 raise ConfigError(source, f"{prefix}.{name}", "must be finite")

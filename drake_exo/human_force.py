@@ -14,6 +14,7 @@ builder: the true force goes to the plant, the measured one to the controller an
 
 import csv
 import dataclasses
+import io
 import math
 from pathlib import Path
 
@@ -28,7 +29,7 @@ from pydrake.systems.framework import (
 )
 from pydrake.systems.primitives import ConstantVectorSource
 
-from drake_exo.config_io import ConfigError, check_nonnegative, check_positive
+from drake_exo.config_io import ConfigError, check_nonnegative, check_positive, read_text
 from drake_exo.desired_trajectory import DesiredTrajectory
 from drake_exo.force_sensor import ForceSensor, ForceSensorConfig
 from drake_exo.kinematics import ArmKinematics
@@ -266,11 +267,9 @@ def load_force_record(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
             fewer than 2 samples).
     """
     source = str(path)
-    if not Path(path).is_file():
-        raise ConfigError(source, "<file>", "no such file")
-    with open(path, newline="") as f:
-        rows = [(n, row) for n, row in enumerate(csv.reader(f), start=1)
-                if any(cell.strip() for cell in row)]
+    text = read_text(path)  # UTF-8; a byte-order mark before the header is dropped
+    rows = [(n, row) for n, row in enumerate(csv.reader(io.StringIO(text, newline="")), start=1)
+            if any(cell.strip() for cell in row)]
     if not rows:
         raise ConfigError(source, "<file>", "the file is empty (expected a header "
                           f"{','.join(CSV_COLUMNS)} and data rows)")

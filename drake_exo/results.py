@@ -5,16 +5,15 @@
     OUT/scenario.yaml  the scenario exactly as run
     OUT/figures/*.png  Figs. 5(a)-(f) and 8 for this run
     OUT/diagram.svg    the diagram (Graphviz)
+    OUT/.drake_exo     the marker of a finished output folder of ours (``output_folder``)
 
 Everything is written to a hidden sibling folder first and renamed into place at the end, so
-a failed or interrupted run never leaves a folder that looks finished.
+a failed or interrupted run never leaves a folder that looks finished; an existing target is
+replaced only if it is an earlier results folder of ours and ``overwrite`` is set.
 """
 
 import json
-import os
 import platform
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +21,7 @@ from pydrake.common.yaml import yaml_dump_typed
 
 from drake_exo import __version__
 from drake_exo.blf_adaptive_controller import DIAGNOSTICS
+from drake_exo.output_folder import StagedFolder
 from drake_exo.simulation import RunResult
 
 __all__ = ["SUMMARY_KEYS", "ResultsWriter", "derived_signals", "summarize"]
@@ -109,18 +109,14 @@ def pdnn_max_gap(result: RunResult) -> float:
     return float(np.max(gap[settled])) if np.any(settled) else 0.0
 
 
-class ResultsWriter:
-    """Creates the hidden staging folder up front (so an unwritable destination fails before
-    any simulation), and moves it into place on ``commit``."""
+class ResultsWriter(StagedFolder):
+    """A results folder (``StagedFolder``, kind "results"): the staging folder is created up
+    front (so a refused or unwritable destination fails before any simulation), filled by
+    ``write`` and the figures, and moved into place on ``commit``. ``overwrite`` allows
+    replacing an earlier results folder of ours; nothing else is ever replaced."""
 
-    def __init__(self, out_dir: str | Path):
-        self.out = Path(out_dir).resolve()
-        try:
-            self.out.parent.mkdir(parents=True, exist_ok=True)
-            self.staging = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.partial-",
-                                                 dir=self.out.parent))
-        except OSError as e:
-            raise OSError(f"cannot write results to {self.out}: {e.strerror or e}") from None
+    def __init__(self, out_dir: str | Path, overwrite: bool = False, option: str = "--out"):
+        super().__init__(out_dir, "results", overwrite, option)
 
     def write(self, result: RunResult, summary: dict) -> None:
         staging = self.staging
@@ -130,20 +126,3 @@ class ResultsWriter:
         (staging / "scenario.yaml").write_text(yaml_dump_typed(result.scenario))
         with open(staging / "summary.json", "w") as f:
             json.dump(summary, f, indent=2, allow_nan=False)
-
-    @property
-    def path(self) -> Path:
-        return self.staging
-
-    def commit(self) -> Path:
-        if self.out.exists():
-            trash = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.old-", dir=self.out.parent))
-            os.replace(self.out, trash / self.out.name)
-            os.replace(self.staging, self.out)
-            shutil.rmtree(trash, ignore_errors=True)
-        else:
-            os.replace(self.staging, self.out)
-        return self.out
-
-    def abort(self) -> None:
-        shutil.rmtree(self.staging, ignore_errors=True)

@@ -9,11 +9,18 @@ import dataclasses
 from pathlib import Path
 
 from pydrake.common.yaml import yaml_dump, yaml_load
-from pydrake.systems.analysis import SimulatorConfig
+from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from drake_exo import MODELS_DIR
 from drake_exo.blf_adaptive_controller import ControllerConfig
-from drake_exo.config_io import ConfigError, check_nonnegative, check_positive, load_typed
+from drake_exo.config_io import (
+    COMMAND_LINE,
+    ConfigError,
+    check_finite,
+    check_nonnegative,
+    check_positive,
+    load_typed,
+)
 from drake_exo.desired_trajectory import DesiredTrajectoryConfig
 from drake_exo.disturbance import DisturbanceConfig
 from drake_exo.human_force import HumanForceConfig
@@ -21,10 +28,18 @@ from drake_exo.impedance_model import ImpedanceConfig
 from drake_exo.subjects import SubjectConfig
 from drake_exo.trajectory_reshaper import ReshapingConfig
 
-__all__ = ["DEFAULT_SCENARIO", "SCENARIOS_DIR", "Scenario", "load_scenario", "scenario_path"]
+__all__ = ["DEFAULT_SCENARIO", "INTEGRATION_SCHEMES", "MAX_DURATION", "SCENARIOS_DIR", "Scenario",
+           "blame_overrides", "load_scenario", "scenario_path"]
 
 SCENARIOS_DIR = MODELS_DIR / "scenarios"
 DEFAULT_SCENARIO = SCENARIOS_DIR / "subject1.yaml"
+#: Drake's integration schemes (``simulator.integration_scheme``, ``--integrator``).
+INTEGRATION_SCHEMES = tuple(GetIntegrationSchemes())
+#: Longest simulated time a scenario accepts [s] (a day; the default run is 20 s).
+MAX_DURATION = 86400.0
+#: Smallest ``simulator.max_step_size`` [s]: below it a run of MAX_DURATION would need more
+#: than 10¹⁰ steps, i.e. it stalls.
+MIN_MAX_STEP_SIZE = 1e-6
 
 
 def _default_simulator() -> SimulatorConfig:
@@ -57,24 +72,43 @@ class Scenario:
     source = "<defaults>"
 
     def validate(self) -> None:
-        """Checks value ranges of every section; raises ConfigError naming the field."""
-        check_positive(self.source, "duration", self.duration)
-        check_nonnegative(self.source, "seed", self.seed)
-        check_positive(self.source, "simulator.accuracy", self.simulator.accuracy)
-        check_positive(self.source, "simulator.max_step_size", self.simulator.max_step_size)
+        """Checks value ranges of every section; raises ConfigError naming the field.
+
+        Every number must be finite (and within the bounds named in the messages) before any
+        work starts: an infinite duration would run forever, an infinite accuracy would fail
+        only when the summary is written."""
+        check_positive(self.source, "duration", self.duration, maximum=MAX_DURATION, unit=" s")
+        check_nonnegative(self.source, "seed", self.seed, maximum=2**63 - 1)
+        sim = self.simulator
+        if sim.integration_scheme not in INTEGRATION_SCHEMES:
+            raise ConfigError(self.source, "simulator.integration_scheme",
+                              f"unknown scheme {sim.integration_scheme!r} (valid: "
+                              f"{', '.join(INTEGRATION_SCHEMES)})")
+        check_positive(self.source, "simulator.accuracy", sim.accuracy, maximum=1.0)
+        check_positive(self.source, "simulator.max_step_size", sim.max_step_size,
+                       minimum=MIN_MAX_STEP_SIZE, unit=" s")
+        check_finite(self.source, "simulator.start_time", sim.start_time)
+        if sim.start_time != 0.0:
+            raise ConfigError(self.source, "simulator.start_time",
+                              f"runs start at t = 0 (the trajectories are defined from 0), "
+                              f"got {sim.start_time}")
+        check_nonnegative(self.source, "simulator.target_realtime_rate",
+                          sim.target_realtime_rate)
         if len(self.initial_joint_error) != 2:
             raise ConfigError(self.source, "initial_joint_error",
                               f"needs 2 entries (shoulder, elbow), got {self.initial_joint_error}")
-        z1_norm = sum(e * e for e in self.initial_joint_error) ** 0.5
-        if not z1_norm < self.controller.k_d:
-            raise ConfigError(self.source, "initial_joint_error",
-                              f"‖z1(0)‖ = {z1_norm:.4g} rad must be < k_d = "
-                              f"{self.controller.k_d} rad (Theorem 5)")
+        check_finite(self.source, "initial_joint_error", self.initial_joint_error)
+        # Sections first: the barrier check below needs a valid controller.k_d.
         for name in ("subject", "desired_trajectory", "human_force", "reshaping", "impedance",
                      "controller", "disturbance"):
             section = getattr(self, name)
             if hasattr(section, "validate"):
                 section.validate(self.source)
+        z1_norm = sum(e * e for e in self.initial_joint_error) ** 0.5
+        if not z1_norm < self.controller.k_d:
+            raise ConfigError(self.source, "initial_joint_error",
+                              f"‖z1(0)‖ = {z1_norm:.4g} rad must be < k_d = "
+                              f"{self.controller.k_d} rad (Theorem 5)")
 
 
 def scenario_path(name_or_path: str | Path | None) -> Path:
@@ -101,16 +135,40 @@ def _override_yaml(override: str, source: str) -> str:
     return yaml_dump(tree)
 
 
+def _override_source(override: str) -> str:
+    return f"{COMMAND_LINE} (--set {override})"
+
+
+def blame_overrides(error: ConfigError, overrides: dict[str, str]) -> ConfigError:
+    """``error`` re-sourced to the command-line option that set its field, if one did.
+
+    ``overrides`` maps a dotted field (``controller.k_d``, ``duration``) to the option as
+    typed (``--set controller.k_d=-1``, ``--duration inf``)."""
+    for key, option in overrides.items():
+        if error.field == key or error.field.startswith((f"{key}.", f"{key}[")):
+            return ConfigError(f"{COMMAND_LINE} ({option})", error.field, error.reason)
+    return error
+
+
 def load_scenario(name_or_path: str | Path | None = None,
                   overrides: list[str] = ()) -> Scenario:
-    """Reads and validates a scenario file, then applies ``FIELD=VALUE`` overrides."""
+    """Reads and validates a scenario file, then applies ``FIELD=VALUE`` overrides.
+
+    An error in a value given by an override names the option (``command line (--set
+    controller.k_d=-1)``), not the file."""
     path = scenario_path(name_or_path)
     if not path.is_file():
         raise ConfigError(str(path), "<file>", "no such scenario file")
     scenario = load_typed(Scenario, filename=path)
+    blamed = {}
     for override in overrides:
-        scenario = load_typed(Scenario, data=_override_yaml(override, "--set"),
-                              defaults=scenario)
+        source = _override_source(override)
+        scenario = load_typed(Scenario, data=_override_yaml(override, source),
+                              defaults=scenario, source=source)
+        blamed[override.partition("=")[0].strip()] = f"--set {override}"
     scenario.source = str(path)
-    scenario.validate()
+    try:
+        scenario.validate()
+    except ConfigError as e:
+        raise blame_overrides(e, blamed) from None
     return scenario

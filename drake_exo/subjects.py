@@ -9,7 +9,7 @@ import dataclasses
 from pathlib import Path
 
 from drake_exo import MODELS_DIR
-from drake_exo.config_io import ConfigError, check_positive, load_typed
+from drake_exo.config_io import ConfigError, check_nonnegative, check_positive, load_typed
 
 __all__ = [
     "ArmSegment",
@@ -108,8 +108,7 @@ def load_subject(config: SubjectConfig, link_lengths: dict[str, float],
                               f"unknown link '{f.link}' (known: {', '.join(link_lengths)})")
         check_positive(where, f"{name}.mass_fraction", f.mass_fraction)
         for field in ("com_fraction", "gyration_fraction"):
-            if not getattr(f, field) >= 0:
-                raise ConfigError(where, f"{name}.{field}", "must be >= 0")
+            check_nonnegative(where, f"{name}.{field}", getattr(f, field))
         length = link_lengths[f.link]
         segments.append(ArmSegment(
             name=name, link=f.link,

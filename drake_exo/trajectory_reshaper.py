@@ -108,17 +108,27 @@ class ReshapingConfig:
             raise ConfigError(source, "reshaping.num_waypoints",
                               f"must be >= 5 (B of (15) pins 4 waypoints), "
                               f"got {self.num_waypoints}")
-        check_positive(source, "reshaping.delta", self.delta)
+        from drake_exo.config_io import check_finite
+
+        if self.num_waypoints > 101:  # the QP and the network grow as N²; 11 in the paper
+            raise ConfigError(source, "reshaping.num_waypoints",
+                              f"must be <= 101, got {self.num_waypoints}")
+        # check_positive/check_nonnegative refuse NaN and inf; the minima keep λ of (27) and
+        # the check grid from stalling a run (a 1e-6 s settling time did).
+        check_positive(source, "reshaping.delta", self.delta, minimum=1e-3, unit=" s")
         check_nonnegative(source, "reshaping.force_threshold", self.force_threshold)
         check_positive(source, "reshaping.alpha", self.alpha)
-        check_positive(source, "reshaping.settling_time", self.settling_time)
-        check_positive(source, "reshaping.check_period", self.check_period)
+        check_positive(source, "reshaping.settling_time", self.settling_time, minimum=1e-3,
+                       unit=" s")
+        check_positive(source, "reshaping.check_period", self.check_period, minimum=1e-4,
+                       unit=" s")
         check_positive(source, "reshaping.relatch_interval", self.relatch_interval)
         check_nonnegative(source, "reshaping.freeze_tolerance", self.freeze_tolerance)
         for name in ("lower_bound", "upper_bound"):
             if len(getattr(self, name)) != 2:
                 raise ConfigError(source, f"reshaping.{name}",
                                   f"needs 2 entries (x, z), got {getattr(self, name)}")
+            check_finite(source, f"reshaping.{name}", getattr(self, name))
         for axis, (lo, hi) in enumerate(zip(self.lower_bound, self.upper_bound, strict=True)):
             if not lo <= hi:
                 raise ConfigError(source, "reshaping.lower_bound",

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_exo import lyapunov as ly
-from drake_exo.config_io import ConfigError, load_typed
+from drake_exo.config_io import ConfigError, load_typed, read_text
 from drake_exo.scenario import Scenario
 
 __all__ = ["Claim", "Verification", "load_results", "run_verification", "verify"]
@@ -98,20 +98,110 @@ class Verification:
         return not any(c.status == "fail" for c in self.claims)
 
 
-def load_results(results: Path) -> tuple[Scenario, dict[str, np.ndarray]]:
+#: Signals ``verify`` reads, with their number of columns (samples × columns; None: any).
+_SIGNAL_COLUMNS = {"state": 4, "q_r": 2, "qdot_r": 2, "tau": 2, "tau_command": 2, "f_dis": 2,
+                   "F_h": 2, "gap": 1, "residual": 1, "diagnostics": None,
+                   "adaptive_state": None}
+
+
+def _load_signals(path: Path) -> dict[str, np.ndarray]:
+    """signals.npz, checked: readable, every signal ``verify`` needs, one row per sample."""
+    from drake_exo.blf_adaptive_controller import DIAGNOSTICS
+
+    source = str(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            signals = {k: np.asarray(data[k]) for k in data.files}
+    except Exception as e:  # truncated, empty, not a zip: numpy and zipfile raise many kinds
+        raise ConfigError(source, "<file>", f"not a readable signals file "
+                          f"({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})"
+                          ) from None
+    columns = dict(_SIGNAL_COLUMNS, diagnostics=len(DIAGNOSTICS))
+    for name in ("t", "t_adaptive"):
+        if name not in signals:
+            raise ConfigError(source, name, "missing: the file is incomplete")
+        t = signals[name]
+        if t.ndim != 1 or len(t) < 2 or not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0):
+            raise ConfigError(source, name, f"must be at least 2 finite, non-decreasing sample "
+                              f"times, got shape {t.shape}")
+    for name, width in columns.items():
+        if name not in signals:
+            raise ConfigError(source, name, "missing: the file is incomplete")
+        rows = len(signals["t_adaptive" if name == "adaptive_state" else "t"])
+        a = signals[name]
+        if a.ndim != 2 or a.shape[0] != rows or (width is not None and a.shape[1] != width):
+            raise ConfigError(source, name, f"expected {rows} samples × "
+                              f"{width if width is not None else 'N'} columns, got shape "
+                              f"{a.shape}")
+        if not np.issubdtype(a.dtype, np.number):
+            raise ConfigError(source, name, f"expected numbers, got {a.dtype}")
+    return signals
+
+
+def _load_summary(path: Path) -> dict:
+    from drake_exo.results import SUMMARY_KEYS
+
+    source = str(path)
+    try:
+        text = read_text(path)
+        summary = json.loads(text)
+    except ValueError as e:
+        raise ConfigError(source, "<file>", f"not valid JSON: {e}") from None
+    if not isinstance(summary, dict):
+        raise ConfigError(source, "<file>", "expected a JSON object")
+    missing = [k for k in SUMMARY_KEYS if k not in summary]
+    if missing:
+        raise ConfigError(source, missing[0], "missing: the summary is incomplete")
+    return summary
+
+
+def load_results(results: Path, with_summary: bool = False):
     """The scenario as run (``scenario.yaml``, loaded *without* Scenario.validate so that
-    invalid gains are reported as failed claims) and the signals of ``signals.npz``."""
+    invalid gains are reported as failed claims) and the signals of ``signals.npz``; with
+    ``with_summary`` also ``summary.json``. The folder must carry the marker of a results
+    folder written by ``drake-exo simulate``.
+
+    Raises:
+        ConfigError: naming the file and field: no marker, a missing, unreadable or
+            incomplete file.
+    """
+    from drake_exo.output_folder import MARKER, read_marker
+
     results = Path(results)
-    for name in ("scenario.yaml", "signals.npz"):
+    if not results.is_dir():
+        raise ConfigError(str(results), "<folder>", "no such folder")
+    marker = read_marker(results)
+    if marker is None or marker.get("kind") != "results":
+        raise ConfigError(str(results / MARKER), "<file>",
+                          "missing or not a results marker: not a results folder written by "
+                          "'drake-exo simulate'")
+    for name in ("scenario.yaml", "signals.npz", "summary.json"):
         if not (results / name).is_file():
             raise ConfigError(str(results / name), "<file>",
-                              "no such file: not a results folder written by "
-                              "'drake-exo simulate'")
+                              "no such file: the results folder is incomplete")
     scenario = load_typed(Scenario, filename=results / "scenario.yaml")
     scenario.source = str(results / "scenario.yaml")
-    with np.load(results / "signals.npz") as data:
-        signals = {k: data[k] for k in data.files}
-    return scenario, signals
+    _check_scenario_numbers(scenario)
+    signals = _load_signals(results / "signals.npz")
+    summary = _load_summary(results / "summary.json")
+    return (scenario, signals, summary) if with_summary else (scenario, signals)
+
+
+def _check_scenario_numbers(scenario: Scenario) -> None:
+    """The values the claims compute with must be numbers of the right size (the gains'
+    *ranges* are claims, not errors)."""
+    from drake_exo.config_io import check_finite
+
+    c = scenario.controller
+    check_finite(scenario.source, "controller.k_d", c.k_d)
+    for name in ("K1", "K2", "Kr", "K_d", "Gamma_D", "Gamma_C", "Gamma_G", "Gamma_d",
+                 "theta_D", "theta_C", "theta_G", "theta_d"):
+        value = getattr(c, name)
+        if len(value) != 2:
+            raise ConfigError(scenario.source, f"controller.{name}",
+                              f"needs 2 entries, got {value!r}")
+        check_finite(scenario.source, f"controller.{name}", value)
+    check_finite(scenario.source, "duration", scenario.duration)
 
 
 def _diag(s: dict, name: str) -> np.ndarray:
@@ -454,14 +544,76 @@ def verify(scenario: Scenario, signals: dict) -> Verification:
     return Verification(claims=claims, quantities=quantities, series=series)
 
 
-def run_verification(results: Path, out: Path | None = None, plots: bool = True) -> int:
+def summary_claims(scenario: Scenario, s: dict, summary: dict,
+                   source: str = "summary.json") -> list[Claim]:
+    """summary.json against the signals and the scenario of the same folder: a summary that
+    was edited or belongs to another run fails here."""
+    t = s["t"]
+    z1 = s["state"][:, :2] - s["q_r"]
+
+    def number(key, value):
+        try:
+            a = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ConfigError(source, key, f"expected numbers, got {value!r}") from None
+        return a
+
+    def rel(a, b):
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        if a.shape != b.shape:
+            return np.inf
+        return float(np.max(np.abs(a - b) / np.maximum(1e-12, np.abs(b)), initial=0.0))
+
+    recorded = summary.get("scenario") if isinstance(summary.get("scenario"), dict) else {}
+    mismatched = [k for k, v in (("duration", scenario.duration), ("seed", scenario.seed))
+                  if recorded.get(k) != v]
+    sampled_max = float(np.max(np.linalg.norm(z1, axis=1)))
+    max_z1 = float(number("max_z1_norm", summary["max_z1_norm"]))
+    checks = [
+        ("sim_time", "summary's sim_time_s equals the last sample time",
+         rel(number("sim_time_s", summary["sim_time_s"]), t[-1]), 1e-9, ""),
+        ("k_d", "summary's k_d equals scenario.yaml's controller.k_d",
+         rel(number("k_d", summary["k_d"]), scenario.controller.k_d), 0.0, ""),
+        ("scenario", "summary's scenario (duration, seed) equals scenario.yaml's",
+         float(len(mismatched)), 0.0, f"mismatched: {mismatched}" if mismatched else ""),
+        ("rms_error", "summary's rms_error_rad equals the RMS of z1 = q − q_r* of the signals",
+         rel(number("rms_error_rad", summary["rms_error_rad"]),
+             np.sqrt(np.mean(z1**2, axis=0))), 1e-9, ""),
+        ("max_abs_torque", "summary's max_abs_torque equals max |τ| of the signals",
+         rel(number("max_abs_torque", summary["max_abs_torque"]),
+             np.max(np.abs(s["tau"]), axis=0)), 1e-9, ""),
+        ("human_effort", "summary's human_effort equals ∫‖F_h‖² dt of the signals",
+         rel(number("human_effort", summary["human_effort"]),
+             np.trapezoid(np.sum(s["F_h"] ** 2, axis=1), t)), 1e-9, ""),
+        ("max_z1_norm", "summary's max ‖z1‖ (every step) is at least the sampled max ‖z1‖",
+         max(0.0, sampled_max - max_z1), 1e-12,
+         f"summary {max_z1:.6g} rad, samples {sampled_max:.6g} rad"),
+    ]
+    return [claim(f"consistency.summary.{cid}", text, "summary.json", measured, "<=", bound,
+                  "", detail) for cid, text, measured, bound, detail in checks]
+
+
+def run_verification(results: Path, out: Path | None = None, plots: bool = True,
+                     overwrite: bool = False) -> int:
     """Verifies a results folder; writes OUT/verification.json, verification.md and plots
-    (default OUT = RESULTS/verification). Returns 0 if every claim passes, else 1."""
+    (default OUT = RESULTS/verification, replaced each time). An explicit ``out`` follows
+    the rules of ``output_folder`` (``overwrite`` to replace an earlier report). Returns 0
+    if every claim passes, else 1."""
     results = Path(results)
-    out = results / "verification" if out is None else Path(out)
-    scenario, signals = load_results(results)
-    v = verify(scenario, signals)
-    write_report(v, results, out, plots=plots)
+    default = out is None
+    out = results / "verification" if default else out
+    scenario, signals, summary = load_results(results, with_summary=True)
+    from drake_exo.output_folder import StagedFolder
+
+    folder = StagedFolder(out, "verification", overwrite=overwrite or default)
+    try:
+        v = verify(scenario, signals)
+        v.claims += summary_claims(scenario, signals, summary, str(results / "summary.json"))
+        _write_files(v, results, folder.path, plots)
+    except BaseException:
+        folder.abort()
+        raise
+    out = folder.commit()
     failed = [c for c in v.claims if c.status == "fail"]
     for c in failed:
         print(f"FAILED {c.id}: {c.statement}: {c.measured!r} {c.relation} {c.bound!r} "
@@ -509,9 +661,10 @@ def to_markdown(v: Verification, results: Path) -> str:
              "|---|---|---|---|---|---|---|"]
     for c in v.claims:
         text = c.statement + (f" — {c.detail}" if c.detail else "")
+        text = text.replace("|", r"\|")  # a literal | inside a Markdown table cell
         lines.append(f"| `{c.id}` | {c.status.upper()} | {_fmt(c.measured)} {c.unit} | "
                      f"{c.relation} {_fmt(c.bound)} | {_fmt(c.margin)} | {c.equation} | "
-                     f"{text.replace('|', '/')} |")
+                     f"{text} |")
     lines += ["", "## Constants", ""]
     if "kappa" in q:
         lines.append("κ (63): " + ", ".join(f"{k} = {_fmt(x)}" for k, x in q["kappa"].items()))
@@ -615,9 +768,24 @@ def plot(v: Verification, out: Path) -> list[Path]:
     return paths
 
 
-def write_report(v: Verification, results: Path, out: Path, plots: bool = True) -> None:
-    out.mkdir(parents=True, exist_ok=True)
+def _write_files(v: Verification, results: Path, out: Path, plots: bool) -> None:
     (out / "verification.json").write_text(to_json(v, results))
     (out / "verification.md").write_text(to_markdown(v, results))
     if plots:
         plot(v, out)
+
+
+def write_report(v: Verification, results: Path, out: Path, plots: bool = True,
+                 overwrite: bool = True) -> Path:
+    """Writes the report into ``out`` atomically (``output_folder.StagedFolder``): an earlier
+    report of ours there is replaced (unless ``overwrite`` is False), anything else is
+    refused."""
+    from drake_exo.output_folder import StagedFolder
+
+    folder = StagedFolder(out, "verification", overwrite=overwrite)
+    try:
+        _write_files(v, results, folder.path, plots)
+    except BaseException:
+        folder.abort()
+        raise
+    return folder.commit()
