@@ -4,7 +4,7 @@ Simulates each scenario of ``models/scenarios`` into OUT/<name> (or takes existi
 folders ROOT/<name> with ``--results-root``), runs ``drake_exo.verification`` on each
 (report in <folder>/verification) and prints one table row per scenario.
 
-    python analysis/lyapunov_boundedness.py --out DIR [--duration T] [--set FIELD=VALUE]
+    python analysis/lyapunov_boundedness.py --out DIR [--overwrite] [--duration T] [--set F=V]
     python analysis/lyapunov_boundedness.py --results-root DIR
 """
 
@@ -13,6 +13,8 @@ import json
 import sys
 from pathlib import Path
 
+from drake_exo.cli import run_guarded
+from drake_exo.output_folder import StagedFolder
 from drake_exo.results import ResultsWriter, summarize
 from drake_exo.scenario import SCENARIOS_DIR, load_scenario
 from drake_exo.simulation import simulate
@@ -39,22 +41,43 @@ def _simulate(path: Path, out: Path, duration: float | None, overrides: list[str
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("lyapunov_results"))
+    parser.add_argument("--out", default="lyapunov_results",
+                        help="output folder (new or empty; an earlier one with --overwrite)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace --out if it is an earlier drake-exo output folder")
     parser.add_argument("--results-root", type=Path, default=None,
-                        help="take ROOT/<scenario> results folders instead of simulating")
+                        help="take ROOT/<scenario> results folders instead of simulating "
+                             "(each report goes to ROOT/<scenario>/verification)")
     parser.add_argument("--duration", type=float, default=None)
     parser.add_argument("--set", dest="overrides", action="append", default=[])
     parser.add_argument("--scenarios", nargs="*", default=None,
                         help="scenario names (default: all shipped)")
     args = parser.parse_args(argv)
+    return run_guarded(lambda: _run(args), "lyapunov_boundedness")
+
+
+def _run(args) -> int:
     names = args.scenarios or [p.stem for p in sorted(SCENARIOS_DIR.glob("*.yaml"))]
+    if args.results_root is not None:
+        return _verify_all(args, names, args.results_root)
+    folder = StagedFolder(args.out, "lyapunov_boundedness", args.overwrite)
+    try:
+        code = _verify_all(args, names, folder.path)
+    except BaseException:
+        folder.abort()
+        raise
+    folder.commit()
+    return code
+
+
+def _verify_all(args, names: list[str], root: Path) -> int:
     rows, failed = [], False
     for name in names:
         if args.results_root is not None:
             folder = args.results_root / name
         else:
             print(f"simulating {name}", file=sys.stderr)
-            folder = _simulate(SCENARIOS_DIR / f"{name}.yaml", args.out / name,
+            folder = _simulate(SCENARIOS_DIR / f"{name}.yaml", root / name,
                                args.duration, args.overrides)
         scenario, signals = load_results(folder)
         v = verify(scenario, signals)
@@ -71,9 +94,10 @@ def main(argv: list[str] | None = None) -> int:
     print("|" + "---|" * len(header))
     for row in rows:
         print("| " + " | ".join(row) + " |")
-    (args.results_root or args.out).mkdir(parents=True, exist_ok=True)
-    (Path(args.results_root or args.out) / "lyapunov_boundedness.json").write_text(
-        json.dumps(dict(header=header, rows=rows), indent=1))
+    table = root / "lyapunov_boundedness.json"
+    tmp = table.with_name(f".{table.name}.tmp")
+    tmp.write_text(json.dumps(dict(header=header, rows=rows), indent=1))
+    tmp.replace(table)
     return 1 if failed else 0
 
 

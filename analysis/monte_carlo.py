@@ -4,7 +4,7 @@ Seeded runs of one scenario (``drake_exo.campaign``), in parallel local processe
 OUT/campaign.md (pass rates and worst margins per claim), OUT/campaign.json, OUT/runs.csv
 and one results folder per run, and prints the table.
 
-    python analysis/monte_carlo.py --out DIR [--runs 50] [--duration 3] [--seed 0]
+    python analysis/monte_carlo.py --out DIR [--overwrite] [--runs 50] [--duration 3] [--seed 0]
 """
 
 import argparse
@@ -12,13 +12,17 @@ import sys
 from pathlib import Path
 
 from drake_exo.campaign import CampaignSpec, run_campaign
+from drake_exo.cli import run_guarded
 
 
 def main(argv: list[str] | None = None) -> int:
     d = CampaignSpec()
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default=d.scenario)
-    parser.add_argument("--out", type=Path, default=Path("monte_carlo"))
+    parser.add_argument("--out", default="monte_carlo",
+                        help="output folder (new or empty; an earlier one with --overwrite)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace --out if it is an earlier drake-exo output folder")
     parser.add_argument("--runs", type=int, default=d.runs)
     parser.add_argument("--duration", type=float, default=d.duration)
     parser.add_argument("--seed", type=int, default=d.seed)
@@ -39,9 +43,13 @@ def main(argv: list[str] | None = None) -> int:
                         pulse_force=tuple(args.force),
                         initial_error_fraction=args.initial_error,
                         extra_overrides=(*d.extra_overrides, *args.overrides))
-    run_campaign(spec, args.out, workers=args.workers)
-    print((args.out / "campaign.md").read_text())
-    return 0
+
+    def run() -> int:
+        run_campaign(spec, args.out, workers=args.workers, overwrite=args.overwrite)
+        print((Path(args.out) / "campaign.md").read_text())
+        return 0
+
+    return run_guarded(run, "monte_carlo")
 
 
 if __name__ == "__main__":

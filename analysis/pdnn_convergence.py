@@ -11,10 +11,7 @@ paper's 0.018 s (PDNN) and 0.3 s ("traditional solver", Remark 1).
 
 import argparse
 import json
-import os
-import tempfile
 import time
-from pathlib import Path
 
 import matplotlib
 
@@ -23,7 +20,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from drake_exo import reshaping_qp as rq
+from drake_exo.cli import run_guarded
 from drake_exo.desired_trajectory import DesiredTrajectory, DesiredTrajectoryConfig
+from drake_exo.output_folder import StagedFolder
 from drake_exo.trajectory_reshaper import ReshapingConfig
 
 PAPER = {"pdnn_s": 0.018, "traditional_s": 0.3}
@@ -125,18 +124,29 @@ def _print_table(result):
           f"traditional {PAPER['traditional_s']} s = {1e6 * PAPER['traditional_s']:.0f} µs")
 
 
-def main(argv=None):
+def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--out", required=True,
+                        help="output folder (new or empty; an earlier one with --overwrite)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace --out if it is an earlier drake-exo output folder")
     args = parser.parse_args(argv)
-    args.out.mkdir(parents=True, exist_ok=True)
-    result, fig = study()
-    _print_table(result)
-    fig.savefig(args.out / "pdnn_gap.png", dpi=120)
-    with tempfile.NamedTemporaryFile("w", dir=args.out, delete=False, suffix=".tmp") as f:
-        json.dump(result, f, indent=2)
-    os.replace(f.name, args.out / "pdnn_convergence.json")
+
+    def run() -> int:
+        folder = StagedFolder(args.out, "pdnn_convergence", args.overwrite)
+        try:
+            result, fig = study()
+            _print_table(result)
+            fig.savefig(folder.path / "pdnn_gap.png", dpi=120)
+            (folder.path / "pdnn_convergence.json").write_text(json.dumps(result, indent=2))
+        except BaseException:
+            folder.abort()
+            raise
+        folder.commit()
+        return 0
+
+    return run_guarded(run, "pdnn_convergence")
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

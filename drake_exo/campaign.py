@@ -157,15 +157,29 @@ def _markdown(summary: dict, spec: CampaignSpec) -> str:
 
 
 def run_campaign(spec: CampaignSpec, out: Path, workers: int | None = None,
-                 progress: bool = True) -> dict:
+                 progress: bool = True, overwrite: bool = False) -> dict:
     """Runs the campaign into OUT (runs/run_NNN results folders, campaign.json,
-    campaign.md, runs.csv) in parallel local processes; returns the summary."""
+    campaign.md, runs.csv) in parallel local processes; returns the summary.
+
+    OUT is written atomically (``output_folder.StagedFolder``): it must be new or empty, or
+    an earlier output folder of ours with ``overwrite``."""
+    from drake_exo.output_folder import StagedFolder
     from drake_exo.scenario import load_scenario, scenario_path
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     path = str(scenario_path(spec.scenario).resolve())
     base = load_scenario(path)
+    folder = StagedFolder(out, "campaign", overwrite)
+    try:
+        summary = _run_campaign(spec, path, base, folder.path, workers, progress)
+    except BaseException:
+        folder.abort()
+        raise
+    folder.commit()
+    return summary
+
+
+def _run_campaign(spec: CampaignSpec, path: str, base, out: Path, workers: int | None,
+                  progress: bool) -> dict:
     rng = np.random.default_rng(spec.seed)
     tasks = [dict(index=i, scenario=path, duration=spec.duration,
                   overrides=sample_overrides(spec, base.controller.k_d, rng),

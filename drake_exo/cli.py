@@ -16,7 +16,7 @@ from drake_exo.scenario import (
     load_scenario,
 )
 
-__all__ = ["Terminated", "main"]
+__all__ = ["Terminated", "main", "run_guarded"]
 
 EXIT_FAILED = 1  # the run or a verified claim failed
 EXIT_BAD_INPUT = 2  # a bad scenario, file or argument
@@ -76,7 +76,7 @@ def _simulate(args) -> int:
             signals = dict(result.signals)
             signals.update(derived_signals(result))
             plot_run(signals, scenario.controller.k_d, writer.path / "figures",
-                     title=scenario.description)
+                     title=f"{Path(scenario.source).stem}: {scenario.description}")
             render_diagram(result.exo.diagram, writer.path / "diagram.svg")
     except BaseException:
         writer.abort()
@@ -175,21 +175,28 @@ def main(argv: list[str] | None = None) -> int:
         args = make_parser().parse_args(argv)
     except SystemExit as e:  # argparse's usage errors (exit 2) and --help (exit 0)
         return e.code if isinstance(e.code, int) else EXIT_BAD_INPUT
+    return run_guarded(lambda: args.run(args))
+
+
+def run_guarded(run, prog: str = "drake-exo") -> int:
+    """Calls ``run()`` and turns user errors and interrupts into one line on stderr and an
+    exit code (see ``main``); also used by the scripts in analysis/. SIGTERM is handled like
+    Ctrl-C for the duration of the call, so staging folders are removed."""
     in_main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main_thread else None
     try:
-        return args.run(args)
+        return run()
     except (ConfigError, OSError) as e:
-        print(f"drake-exo: error: {e}", file=sys.stderr)
+        print(f"{prog}: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except (RuntimeError, WorkspaceError) as e:
-        print(f"drake-exo: the run failed: {e}", file=sys.stderr)
+        print(f"{prog}: the run failed: {e}", file=sys.stderr)
         return EXIT_FAILED
     except KeyboardInterrupt:
-        print("\ndrake-exo: interrupted (Ctrl-C); nothing was written", file=sys.stderr)
+        print(f"\n{prog}: interrupted (Ctrl-C); nothing was written", file=sys.stderr)
         return EXIT_INTERRUPTED
     except Terminated:
-        print("drake-exo: terminated (SIGTERM); nothing was written", file=sys.stderr)
+        print(f"{prog}: terminated (SIGTERM); nothing was written", file=sys.stderr)
         return EXIT_TERMINATED
     finally:
         if in_main_thread:

@@ -609,7 +609,10 @@ def run_verification(results: Path, out: Path | None = None, plots: bool = True,
     try:
         v = verify(scenario, signals)
         v.claims += summary_claims(scenario, signals, summary, str(results / "summary.json"))
-        _write_files(v, results, folder.path, plots)
+        _write_files(v, results, folder.path, plots,
+                     f"{Path(str(summary['scenario'].get('source', ''))).stem}: "
+                     f"{summary['scenario'].get('description', '')} ({results})"
+                     if isinstance(summary.get("scenario"), dict) else str(results))
     except BaseException:
         folder.abort()
         raise
@@ -703,8 +706,8 @@ def to_markdown(v: Verification, results: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot(v: Verification, out: Path) -> list[Path]:
-    """barrier.png, lyapunov.png, pdnn.png."""
+def plot(v: Verification, out: Path, title: str = "") -> list[Path]:
+    """barrier.png, lyapunov.png, pdnn.png; ``title`` (the scenario) heads each."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -717,6 +720,7 @@ def plot(v: Verification, out: Path) -> list[Path]:
     ax.axhline(b["k_d"], color="r", ls="--", label="k_d (32)")
     ax.set(xlabel="t [s]", ylabel="rad", title="Theorem 5: barrier")
     ax.legend()
+    fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     paths.append(out / "barrier.png")
     fig.savefig(paths[-1], dpi=110)
@@ -727,19 +731,23 @@ def plot(v: Verification, out: Path) -> list[Path]:
     for name in ("V1", "V2", "V3"):
         a1.semilogy(L["t"], np.maximum(L[name], 1e-12), label=name)
     if "comparison" in L:
-        a1.semilogy(L["t"], L["comparison"], "k--", label="(V3(0) − Z/κ)e^{−κt} + Z/κ")
+        a1.semilogy(L["t"], L["comparison"], "k--",
+                    label=r"$(V_3(0) - Z/\kappa)\,e^{-\kappa t} + Z/\kappa$ (66)")
     a1.set(ylabel="V", title="Lyapunov functions (32), (38), (54)")
     a1.legend(fontsize=8)
     a2.plot(L["t"], L["V3dot"], label=r"$\dot V_3$ (derivative of the logged $V_3$)")
-    title = r"(62): $\dot V_3 \leq -\kappa V_3 + Z$"
+    panel = r"(62): $\dot V_3 \leq -\kappa V_3 + Z$"
     if np.isfinite(L["kappa"]) and np.all(np.isfinite(L["V3"])):
         bound = L["Z"] - L["kappa"] * L["V3"]
         a2.plot(L["t"], bound, "r--", label=r"$-\kappa V_3 + Z$")
-        a2.set_ylim(np.nanmin(L["V3dot"]) * 1.5 - 1e-9,
-                    max(np.nanmax(L["V3dot"]), 0.0) * 1.5 + 1e-9)
-        title += f"; the bound is >= {np.nanmin(bound):.3g} (off scale if above)"
-    a2.set(xlabel="t [s]", ylabel="1/s", title=title)
+        panel += f"; min slack {np.nanmin(bound - L['V3dot']):.3g}"
+    # The bound sits orders of magnitude above V̇3 (DESIGN 6): a symmetric log scale shows
+    # both, linear within ±max|V̇3|.
+    scale = float(np.nanmax(np.abs(L["V3dot"]), initial=0.0))
+    a2.set_yscale("symlog", linthresh=max(scale, 1e-9))
+    a2.set(xlabel="t [s]", ylabel="1/s (symlog)", title=panel)
     a2.legend(fontsize=8)
+    fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     paths.append(out / "lyapunov.png")
     fig.savefig(paths[-1], dpi=110)
@@ -752,8 +760,10 @@ def plot(v: Verification, out: Path) -> list[Path]:
         ax.semilogy(P["t"][sel] - w["t_i"], np.maximum(P["gap"][sel], 1e-12), lw=1,
                     label=f"gap, t_i = {w['t_i']:.2f} s")
     tt = np.linspace(0.0, max([w["length"] for w in P["windows"]], default=1.0), 50)
-    ax.semilogy(tt, np.exp(-P["linear_rate"] * tt), "k:", label="e^{−λ·rate(I+Hᵀ)H t}")
-    ax.semilogy(tt, np.exp(-P["lambda_rho"] * tt), "k--", label="e^{−λρt} (Theorem 3)")
+    ax.semilogy(tt, np.exp(-P["linear_rate"] * tt), "k:",
+                label=r"$e^{-\lambda r t}$, $r$ = slowest rate of $(I+H^T)H$")
+    ax.semilogy(tt, np.exp(-P["lambda_rho"] * tt), "k--",
+                label=r"$e^{-\lambda \rho t}$ (Theorem 3)")
     ax.axhline(SETTLE_TOLERANCE, color="r", lw=0.8)
     ax.axhline(FINE_TOLERANCE, color="r", lw=0.8)
     ax.axvline(P["settling_time"], color="g", lw=0.8)
@@ -761,6 +771,7 @@ def plot(v: Verification, out: Path) -> list[Path]:
     ax.set(xlabel="t − t_i [s]", ylabel="relative gap", title="Theorem 3: PDNN (27)",
            ylim=(1e-7, 2))
     ax.legend(fontsize=7, ncol=2)
+    fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     paths.append(out / "pdnn.png")
     fig.savefig(paths[-1], dpi=110)
@@ -768,11 +779,12 @@ def plot(v: Verification, out: Path) -> list[Path]:
     return paths
 
 
-def _write_files(v: Verification, results: Path, out: Path, plots: bool) -> None:
+def _write_files(v: Verification, results: Path, out: Path, plots: bool,
+                 title: str = "") -> None:
     (out / "verification.json").write_text(to_json(v, results))
     (out / "verification.md").write_text(to_markdown(v, results))
     if plots:
-        plot(v, out)
+        plot(v, out, title)
 
 
 def write_report(v: Verification, results: Path, out: Path, plots: bool = True,
