@@ -60,16 +60,20 @@ def _simulate(args) -> int:
     if args.accuracy is not None:
         scenario.simulator.accuracy = args.accuracy
         options["simulator.accuracy"] = f"--accuracy {args.accuracy:g}"
+    scenario.overrides = {**scenario.overrides, **options}
     if options:
         try:
             scenario.validate()
         except ConfigError as e:
-            raise blame_overrides(e, options) from None
+            raise blame_overrides(e, scenario.overrides) from None
     writer = ResultsWriter(args.out, overwrite=args.overwrite)
     try:
         print(f"simulating {scenario.source} for {scenario.duration} s "
               f"-> {writer.out}", file=sys.stderr)
-        result = simulate(scenario, progress=not args.quiet)
+        try:
+            result = simulate(scenario, progress=not args.quiet)
+        except ConfigError as e:  # found while building the diagram
+            raise blame_overrides(e, scenario.overrides) from None
         summary = summarize(result)
         writer.write(result, summary)
         if not args.no_figures:

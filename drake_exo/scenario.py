@@ -7,6 +7,7 @@ names file, field and reason on error) and applies command-line overrides.
 
 import dataclasses
 from pathlib import Path
+from typing import ClassVar
 
 from pydrake.common.yaml import yaml_dump, yaml_load
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
@@ -70,6 +71,9 @@ class Scenario:
     seed: int = 0
     #: Where the scenario was read from: set by ``load_scenario``; not a YAML field.
     source = "<defaults>"
+    #: Fields set on the command line -> the option as typed (``load_scenario``, the CLI),
+    #: so that errors found later (building the diagram) still name the option.
+    overrides: ClassVar[dict[str, str]] = {}  # a default; instances get their own
 
     def validate(self) -> None:
         """Checks value ranges of every section; raises ConfigError naming the field.
@@ -167,6 +171,7 @@ def load_scenario(name_or_path: str | Path | None = None,
                               defaults=scenario, source=source)
         blamed[override.partition("=")[0].strip()] = f"--set {override}"
     scenario.source = str(path)
+    scenario.overrides = blamed
     try:
         scenario.validate()
     except ConfigError as e:

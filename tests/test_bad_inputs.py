@@ -1,0 +1,430 @@
+"""Bad inputs, table-driven: each case asserts the exit code, a message naming the field or
+option, no traceback, and that nothing outside a new results folder was written or deleted.
+
+Every case runs in-process through ``drake_exo.cli.main`` (or an analysis script's ``main``)
+inside a sandbox folder that is also the working directory; the sandbox's tree (paths, sizes,
+modification times) must be identical afterwards. Cases are refused before any simulation
+starts, so the table runs in seconds; the few runs that must start are 0.05 s long without
+figures. Interrupts (SIGINT, SIGTERM) need a real process: they run as subprocesses.
+"""
+
+import importlib.util
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drake_exo import MODELS_DIR
+from drake_exo.cli import main
+from drake_exo.human_force import load_force_record
+from drake_exo.output_folder import MARKER, STAGING_MARKER
+from drake_exo.results import ResultsWriter
+
+REPO = Path(__file__).resolve().parents[1]
+TINY = ["--duration", "0.05", "--no-figures", "--quiet"]
+
+
+def _tree(root: Path) -> dict:
+    """Every path under root with its size and modification time."""
+    out = {}
+    for path in sorted(root.rglob("*")):
+        st = path.lstat()
+        out[str(path.relative_to(root))] = (path.is_dir(), st.st_size,
+                                            None if path.is_dir() else st.st_mtime_ns)
+    return out
+
+
+def _analysis(name: str):
+    spec = importlib.util.spec_from_file_location(f"analysis_{name}",
+                                                  REPO / "analysis" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.main
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory) -> Path:
+    """A real results folder of a 0.05 s run (the template for the verify and --out cases)."""
+    out = tmp_path_factory.mktemp("tiny") / "run"
+    assert main(["simulate", *TINY, "--out", str(out)]) == 0
+    return out
+
+
+@pytest.fixture
+def sandbox(tmp_path, monkeypatch):
+    """The working directory, with files of a user that must survive every case."""
+    box = tmp_path / "box"
+    (box / "mine").mkdir(parents=True)
+    (box / "mine" / "thesis.tex").write_text("precious\n")
+    (box / "notes.txt").write_text("precious\n")
+    (box / "home").mkdir()
+    (box / "home" / ".bashrc").write_text("precious\n")
+    monkeypatch.setenv("HOME", str(box / "home"))  # `--out ~` must not reach the real one
+    monkeypatch.chdir(box)
+    return box
+
+
+def _write(box: Path, name: str, data) -> str:
+    path = box / name
+    path.write_bytes(data if isinstance(data, bytes) else data.encode())
+    return str(path)
+
+
+def _copy_run(src: Path, dst: Path) -> Path:
+    import shutil
+
+    shutil.copytree(src, dst, ignore=shutil.ignore_patterns("verification"))
+    return dst
+
+
+SCENARIO = (MODELS_DIR / "scenarios" / "subject1.yaml").read_text()
+
+# (id, setup(box, tiny_run) -> argv, exit code, substrings the message must contain)
+CASES = [
+    # --out safety (defect 1)
+    ("out-empty", lambda b, r: ["simulate", *TINY, "--out", ""], 2, ["--out", "empty"]),
+    ("out-dot", lambda b, r: ["simulate", *TINY, "--out", "."], 2, ["--out", "current folder"]),
+    ("out-dotdot", lambda b, r: ["simulate", *TINY, "--out", ".."], 2, ["--out", "above it"]),
+    ("out-file", lambda b, r: ["simulate", *TINY, "--out", "notes.txt"], 2,
+     ["--out", "not a folder"]),
+    ("out-foreign-folder", lambda b, r: ["simulate", *TINY, "--out", "mine"], 2,
+     ["--out", "no .drake_exo marker"]),
+    ("out-earlier-results", lambda b, r: ["simulate", *TINY, "--out",
+                                          str(_copy_run(r, b / "old"))], 2,
+     ["--out", "--overwrite"]),
+    ("out-foreign-with-overwrite", lambda b, r: ["simulate", *TINY, "--overwrite", "--out",
+                                                 "mine"], 2, ["--out", "no .drake_exo"]),
+    ("out-home", lambda b, r: ["simulate", *TINY, "--out", os.environ["HOME"]], 2,
+     ["--out", "home folder"]),
+    ("verify-out-dot", lambda b, r: ["verify", str(_copy_run(r, b / "run")), "--out", "."], 2,
+     ["--out", "current folder"]),
+    ("verify-out-foreign", lambda b, r: ["verify", str(_copy_run(r, b / "run")), "--out",
+                                         "mine"], 2, ["--out", "marker"]),
+    ("diagram-out-pdf", lambda b, r: ["diagram", "--out", "x.pdf"], 2, ["--out", ".svg"]),
+    ("diagram-out-no-suffix", lambda b, r: ["diagram", "--out", "x"], 2, ["--out", ".png"]),
+    ("diagram-out-folder", lambda b, r: ["diagram", "--out", "mine.svg"] if
+     (b / "mine.svg").mkdir() is None else [], 2, ["--out", "is a folder"]),
+    # infinite, NaN, out-of-range numbers (defect 2), and the option that gave them (defect 5)
+    ("duration-inf-yaml", lambda b, r: ["simulate", "--set", "duration=.inf", "--out", "n"],
+     2, ["duration", "finite", "--set duration=.inf"]),
+    ("duration-inf-option", lambda b, r: ["simulate", "--duration", "inf", "--out", "n"], 2,
+     ["--duration inf", "'duration'", "finite"]),
+    ("duration-nan-option", lambda b, r: ["simulate", "--duration", "nan", "--out", "n"], 2,
+     ["--duration nan", "'duration'"]),
+    ("duration-negative", lambda b, r: ["simulate", "--duration", "-1", "--out", "n"], 2,
+     ["--duration -1", "> 0"]),
+    ("duration-too-long", lambda b, r: ["simulate", "--duration", "1e9", "--out", "n"], 2,
+     ["--duration 1e+09", "<= 86400"]),
+    ("accuracy-nan", lambda b, r: ["simulate", "--set", "simulator.accuracy=.nan", "--out", "n"],
+     2, ["simulator.accuracy"]),
+    ("accuracy-inf", lambda b, r: ["simulate", "--set", "simulator.accuracy=.inf", "--out", "n"],
+     2, ["simulator.accuracy", "finite"]),
+    ("accuracy-option-zero", lambda b, r: ["simulate", "--accuracy", "0", "--out", "n"], 2,
+     ["--accuracy 0", "simulator.accuracy", "> 0"]),
+    ("accuracy-option-negative", lambda b, r: ["simulate", "--accuracy", "-1", "--out", "n"],
+     2, ["--accuracy -1", "> 0"]),
+    ("max-step-inf", lambda b, r: ["simulate", "--set", "simulator.max_step_size=.inf", "--out",
+                                   "n"], 2, ["simulator.max_step_size", "finite"]),
+    ("max-step-tiny", lambda b, r: ["simulate", "--set", "simulator.max_step_size=1e-9", "--out",
+                                    "n"], 2, ["simulator.max_step_size", ">= 1e-06"]),
+    ("integrator-option", lambda b, r: ["simulate", "--integrator", "rk4", "--out", "n"], 2,
+     ["--integrator", "runge_kutta3", "radau3"]),
+    ("integrator-yaml", lambda b, r: ["simulate", "--set", "simulator.integration_scheme=rk4",
+                                      "--out", "n"], 2,
+     ["simulator.integration_scheme", "runge_kutta3"]),
+    ("reshaping-delta-inf", lambda b, r: ["simulate", "--set", "reshaping.delta=.inf", "--out",
+                                          "n"], 2, ["reshaping.delta"]),
+    ("settling-time-inf", lambda b, r: ["simulate", "--set", "reshaping.settling_time=.inf",
+                                        "--out", "n"], 2, ["reshaping.settling_time", "finite"]),
+    ("settling-time-tiny", lambda b, r: ["simulate", "--set", "reshaping.settling_time=1e-6",
+                                         "--out", "n"], 2,
+     ["reshaping.settling_time", ">= 0.001"]),
+    ("check-period-inf", lambda b, r: ["simulate", "--set", "reshaping.check_period=.inf",
+                                       "--out", "n"], 2, ["reshaping.check_period"]),
+    ("waypoints-huge", lambda b, r: ["simulate", "--set", "reshaping.num_waypoints=1000",
+                                     "--out", "n"], 2, ["reshaping.num_waypoints", "<= 101"]),
+    ("bound-nan", lambda b, r: ["simulate", "--set", "reshaping.lower_bound=[.nan, -0.5]",
+                                "--out", "n"], 2, ["reshaping.lower_bound", "finite"]),
+    ("sample-rate-inf", lambda b, r: ["simulate", "--set", "human_force.sensor.sample_rate=.inf",
+                                      "--out", "n"], 2, ["human_force.sensor.sample_rate"]),
+    ("sample-rate-huge", lambda b, r: ["simulate", "--set", "human_force.sensor.sample_rate=1e9",
+                                       "--out", "n"], 2, ["sample_rate", "<= 100000"]),
+    ("inertia-inf", lambda b, r: ["simulate", "--set", "impedance.inertia=[.inf, 2.0]", "--out",
+                                  "n"], 2, ["impedance.inertia", "finite"]),
+    ("rbf-centres-40", lambda b, r: ["simulate", "--set", "controller.rbf_centres_q=40", "--out",
+                                     "n"], 2, ["controller.rbf_centres_q", "[1, 6]"]),
+    ("fit-samples-1e8", lambda b, r: ["simulate", "--set", "controller.fit_samples=100000000",
+                                      "--out", "n"], 2, ["controller.fit_samples", "50000"]),
+    ("k_d-zero", lambda b, r: ["simulate", "--set", "controller.k_d=0", "--out", "n"], 2,
+     ["'controller.k_d'", "--set controller.k_d=0"]),
+    ("k_d-nan", lambda b, r: ["simulate", "--set", "controller.k_d=.nan", "--out", "n"], 2,
+     ["'controller.k_d'"]),
+    ("k_d-negative", lambda b, r: ["simulate", "--set", "controller.k_d=-0.3", "--out", "n"], 2,
+     ["'controller.k_d'"]),
+    ("body-mass-inf", lambda b, r: ["simulate", "--set", "subject.body_mass=.inf", "--out", "n"],
+     2, ["subject.body_mass", "finite"]),
+    ("mass-scale-inf", lambda b, r: ["simulate", "--set", "subject.mass_scale=.inf", "--out",
+                                     "n"], 2, ["subject.mass_scale"]),
+    ("start-nan", lambda b, r: ["simulate", "--set", "desired_trajectory.start=[.nan, -0.3]",
+                                "--out", "n"], 2, ["desired_trajectory.start", "finite"]),
+    ("start-unreachable", lambda b, r: ["simulate", *TINY, "--set",
+                                        "desired_trajectory.start=[2.0, 0.0]", "--out", "n"], 2,
+     ["--set desired_trajectory.start=[2.0, 0.0]", "'desired_trajectory.start'",
+      "out of reach"]),
+    ("pulse-onset-inf", lambda b, r: ["simulate", "--set", "human_force.pulses=[{onset: .inf, "
+                                      "duration: 1.0, amplitude: [1.0, 0.0]}]", "--out", "n"],
+     2, ["human_force.pulses[0].onset"]),
+    ("disturbance-frequency-inf", lambda b, r: ["simulate", "--set",
+                                                "disturbance.frequency=.inf", "--out", "n"], 2,
+     ["disturbance.frequency"]),
+    ("seed-negative", lambda b, r: ["simulate", "--set", "seed=-1", "--out", "n"], 2, ["seed"]),
+    ("initial-error-nan", lambda b, r: ["simulate", "--set", "initial_joint_error=[.nan, 0.0]",
+                                        "--out", "n"], 2, ["initial_joint_error", "finite"]),
+    ("set-without-equals", lambda b, r: ["simulate", "--set", "controller.k_d", "--out", "n"], 2,
+     ["--set controller.k_d", "FIELD.PATH=VALUE"]),
+    ("set-unknown-key", lambda b, r: ["simulate", "--set", "controller.kd=1", "--out", "n"], 2,
+     ["--set controller.kd=1", "controller.kd", "unknown key"]),
+    ("set-bad-yaml", lambda b, r: ["simulate", "--set", "controller.K1=[1, 2", "--out", "n"], 2,
+     ["--set controller.K1=[1, 2", "not valid YAML"]),
+    # files (defects 3 and 5)
+    ("scenario-not-utf8", lambda b, r: ["simulate", _write(b, "s.yaml", b"duration: 1\n\xff\xfe"),
+                                        "--out", "n"], 2, ["s.yaml", "not UTF-8"]),
+    ("scenario-duplicate-key", lambda b, r: ["simulate", _write(b, "s.yaml", SCENARIO +
+                                                                "\nduration: 3.0\n"),
+                                             "--out", "n"], 2, ["s.yaml", "duplicate key"]),
+    ("scenario-not-yaml", lambda b, r: ["simulate", _write(b, "s.yaml", "a: [1, 2\n"), "--out",
+                                        "n"], 2, ["s.yaml", "not valid YAML"]),
+    ("scenario-a-list", lambda b, r: ["simulate", _write(b, "s.yaml", "- 1\n- 2\n"), "--out",
+                                      "n"], 2, ["s.yaml", "expected a mapping"]),
+    ("subjects-only-a-comment", lambda b, r: ["simulate", "--set", "subject.subjects_file=" +
+                                              _write(b, "subj.yaml", "# nothing here\n"),
+                                              "--out", "n"], 2, ["subject.name", "unknown"]),
+    ("subjects-not-utf8", lambda b, r: ["simulate", "--set", "subject.subjects_file=" +
+                                        _write(b, "subj.yaml", b"subject1: {body_mass: 6\xe9}\n"),
+                                        "--out", "n"], 2, ["subj.yaml", "not UTF-8"]),
+    ("subjects-duplicate", lambda b, r: ["simulate", "--set", "subject.subjects_file=" +
+                                         _write(b, "subj.yaml", "subject1: {body_mass: 60}\n"
+                                                "subject1: {body_mass: 70}\n"),
+                                         "--out", "n"], 2, ["subj.yaml", "duplicate key"]),
+    ("csv-not-utf8", lambda b, r: ["simulate", "--set", "human_force.kind=csv", "--set",
+                                   "human_force.csv_file=" +
+                                   _write(b, "f.csv", b"time,F_x,F_y\n0,0,0\n1,\xb5,0\n"),
+                                   "--out", "n"], 2, ["f.csv", "not UTF-8"]),
+    ("model-not-urdf", lambda b, r: ["simulate", *TINY, "--set", "subject.model=" +
+                                     _write(b, "arm.urdf", "this is not xml\n"), "--out", "n"],
+     2, ["--set subject.model=", "'subject.model'", "arm.urdf", "not a usable"]),
+    # verify on broken results folders (defects 3 and 6)
+    ("verify-no-marker", lambda b, r: ["verify", str(b / "mine")], 2, [MARKER, "results folder"]),
+    ("verify-truncated-signals", lambda b, r: ["verify", str(_truncate(_copy_run(r, b / "run")))],
+     2, ["signals.npz", "not a readable signals file"]),
+    ("verify-empty-signals", lambda b, r: ["verify", str(_empty(_copy_run(r, b / "run")))], 2,
+     ["signals.npz", "not a readable"]),
+    ("verify-incomplete-signals", lambda b, r: ["verify", str(_drop(_copy_run(r, b / "run"),
+                                                                     "state"))], 2,
+     ["signals.npz", "'state'", "missing"]),
+    ("verify-short-signal", lambda b, r: ["verify", str(_shorten(_copy_run(r, b / "run"),
+                                                                  "tau"))], 2,
+     ["signals.npz", "'tau'", "samples"]),
+    ("verify-garbage-scenario", lambda b, r: ["verify", str(_garble(_copy_run(r, b / "run"),
+                                                                     "scenario.yaml"))], 2,
+     ["scenario.yaml"]),
+    ("verify-garbage-summary", lambda b, r: ["verify", str(_garble(_copy_run(r, b / "run"),
+                                                                    "summary.json"))], 2,
+     ["summary.json", "not valid JSON"]),
+    ("verify-summary-missing", lambda b, r: ["verify", str(_remove(_copy_run(r, b / "run"),
+                                                                    "summary.json"))], 2,
+     ["summary.json", "no such file"]),
+    # the analysis scripts share the rules
+    ("pdnn-convergence-out-dot", lambda b, r: ("pdnn_convergence", ["--out", "."]), 2,
+     ["--out", "current folder"]),
+    ("monte-carlo-out-foreign", lambda b, r: ("monte_carlo", ["--out", "mine", "--runs", "1"]),
+     2, ["--out", "marker"]),
+    ("reproduce-figures-out-file", lambda b, r: ("reproduce_figures", ["--out", "notes.txt"]), 2,
+     ["--out", "not a folder"]),
+    ("lyapunov-out-empty", lambda b, r: ("lyapunov_boundedness", ["--out", ""]), 2,
+     ["--out", "empty"]),
+]
+
+
+def _truncate(folder: Path) -> Path:
+    data = (folder / "signals.npz").read_bytes()
+    (folder / "signals.npz").write_bytes(data[: len(data) // 2])
+    return folder
+
+
+def _empty(folder: Path) -> Path:
+    (folder / "signals.npz").write_bytes(b"")
+    return folder
+
+
+def _load(folder: Path) -> dict:
+    with np.load(folder / "signals.npz") as data:
+        return {k: data[k] for k in data.files}
+
+
+def _drop(folder: Path, name: str) -> Path:
+    signals = _load(folder)
+    del signals[name]
+    np.savez_compressed(folder / "signals.npz", **signals)
+    return folder
+
+
+def _shorten(folder: Path, name: str) -> Path:
+    signals = _load(folder)
+    signals[name] = signals[name][:-1]
+    np.savez_compressed(folder / "signals.npz", **signals)
+    return folder
+
+
+def _garble(folder: Path, name: str) -> Path:
+    (folder / name).write_text("{{{ not [ what you think\n")
+    return folder
+
+
+def _remove(folder: Path, name: str) -> Path:
+    (folder / name).unlink()
+    return folder
+
+
+def test_the_table_is_large_enough():
+    assert len(CASES) >= 40
+    assert len({c[0] for c in CASES}) == len(CASES)
+
+
+@pytest.mark.parametrize(("setup", "code", "words"), [c[1:] for c in CASES],
+                         ids=[c[0] for c in CASES])
+def test_bad_input(setup, code, words, sandbox, tiny_run, capsys):
+    argv = setup(sandbox, tiny_run)
+    before = _tree(sandbox)
+    if isinstance(argv, tuple):
+        script, argv = argv
+        got = _analysis(script)(argv)
+    else:
+        got = main(argv)
+    err = capsys.readouterr().err
+    assert got == code, err
+    assert "Traceback" not in err, err
+    message = [line for line in err.splitlines() if "error" in line or "failed" in line]
+    assert message, err
+    for word in words:
+        assert word in err, (word, err)
+    assert _tree(sandbox) == before  # nothing written, replaced or deleted; no staging left
+
+
+def test_overwrite_replaces_only_an_earlier_results_folder(tiny_run, sandbox, capsys):
+    old = _copy_run(tiny_run, sandbox / "old")
+    (old / "stale.txt").write_text("from the earlier run\n")
+    assert main(["simulate", *TINY, "--out", "old"]) == 2  # without --overwrite: refused
+    assert (old / "stale.txt").is_file()
+    assert main(["simulate", *TINY, "--overwrite", "--out", "old"]) == 0
+    assert not (old / "stale.txt").exists()
+    assert json.loads((old / MARKER).read_text())["kind"] == "results"
+    assert (old / "summary.json").is_file()
+    assert sorted(p.name for p in sandbox.iterdir()) == ["home", "mine", "notes.txt", "old"]
+    assert (sandbox / "mine" / "thesis.tex").read_text() == "precious\n"
+
+
+def test_empty_existing_folder_is_accepted(sandbox):
+    (sandbox / "empty").mkdir()
+    assert main(["simulate", *TINY, "--out", "empty"]) == 0
+    assert (sandbox / "empty" / MARKER).is_file()
+
+
+def test_stale_staging_of_a_dead_process_is_removed(sandbox, capsys):
+    host = socket.gethostname()
+    dead = sandbox / f".run.partial-{host}-999999999-abc"
+    dead.mkdir()
+    (dead / STAGING_MARKER).write_text(json.dumps(dict(host=host, pid=999999999)))
+    live = sandbox / f".run.partial-{host}-{os.getpid()}-xyz"
+    live.mkdir()
+    (live / STAGING_MARKER).write_text(json.dumps(dict(host=host, pid=os.getpid())))
+    legacy = sandbox / ".run.partial-oldformat"
+    legacy.mkdir()
+    writer = ResultsWriter(sandbox / "run")
+    writer.abort()
+    err = capsys.readouterr().err
+    assert not dead.exists() and str(dead) in err
+    assert live.is_dir()  # its process (this one) is alive
+    assert legacy.is_dir() and str(legacy) in err  # cannot be attributed: named, kept
+    assert not writer.staging.exists()
+
+
+def test_csv_header_with_a_utf8_bom_is_accepted(tmp_path):
+    csv = tmp_path / "f.csv"
+    csv.write_bytes("\ufefftime,F_x,F_y\n0,0,0\n1,2.5,-1\n".encode())
+    t, f = load_force_record(csv)
+    assert t.tolist() == [0.0, 1.0] and f[1].tolist() == [2.5, -1.0]
+
+
+def test_help_lists_the_integrators(capsys):
+    assert main(["simulate", "--help"]) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    for name in ("runge_kutta3", "radau3", "implicit_euler"):
+        assert name in out
+
+
+def test_verify_reports_a_summary_that_disagrees_with_the_signals(tiny_run, sandbox, capsys):
+    run = _copy_run(tiny_run, sandbox / "run")
+    summary = json.loads((run / "summary.json").read_text())
+    summary["rms_error_rad"] = [0.0, 0.0]
+    summary["scenario"]["seed"] += 1
+    (run / "summary.json").write_text(json.dumps(summary))
+    assert main(["verify", str(run), "--out", "report"]) == 1
+    claims = {c["id"]: c for c in
+              json.loads((sandbox / "report" / "verification.json").read_text())["claims"]}
+    assert claims["consistency.summary.rms_error"]["status"] == "fail"
+    assert claims["consistency.summary.scenario"]["status"] == "fail"
+    assert claims["consistency.summary.human_effort"]["status"] == "pass"
+    assert "consistency.summary.rms_error" in capsys.readouterr().out
+
+
+def test_verify_out_replaces_only_with_overwrite(tiny_run, sandbox):
+    run = _copy_run(tiny_run, sandbox / "run")
+    assert main(["verify", str(run), "--out", "report"]) == 0
+    assert main(["verify", str(run), "--out", "report"]) == 2
+    assert main(["verify", str(run), "--out", "report", "--overwrite"]) == 0
+    assert main(["verify", str(run)]) == 0  # RESULTS/verification: replaced each time
+    assert main(["verify", str(run)]) == 0
+    assert json.loads((run / "verification" / MARKER).read_text())["kind"] == "verification"
+
+
+# -- interrupts: real processes ---------------------------------------------------------------
+
+def _interrupt(tmp_path: Path, signum: int) -> tuple[int, str, str]:
+    """Starts a 5 s run, sends ``signum`` once it reports progress; returns the exit code,
+    all of stderr and what it printed after the signal."""
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "drake_exo", "simulate", "--duration", "5", "--no-figures",
+         "--out", "run"], cwd=tmp_path, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
+        text=True, env=env)
+    lines = []
+    deadline = time.monotonic() + 120.0
+    for line in proc.stderr:  # the progress lines start with "[ 10%]" once simulating
+        lines.append(line)
+        if line.startswith("[") or time.monotonic() > deadline:
+            break
+    assert any(line.startswith("[") for line in lines), "".join(lines)
+    assert list(tmp_path.glob(".run.partial-*")), "the run should be staging its results"
+    proc.send_signal(signum)
+    rest = proc.stderr.read()
+    return proc.wait(timeout=60), "".join(lines) + rest, rest
+
+
+@pytest.mark.parametrize(("signum", "code", "word"), [(signal.SIGINT, 130, "interrupted"),
+                                                      (signal.SIGTERM, 143, "terminated")],
+                         ids=["SIGINT", "SIGTERM"])
+def test_interrupt_leaves_nothing_behind(tmp_path, signum, code, word):
+    got, err, after = _interrupt(tmp_path, signum)
+    assert got == code, err
+    assert "Traceback" not in err, err
+    message = [ln for ln in after.splitlines() if ln.strip() and not ln.startswith("[")]
+    assert len(message) == 1 and word in message[0], after  # one line (progress aside)
+    assert list(tmp_path.iterdir()) == []  # no results folder, no staging folder
