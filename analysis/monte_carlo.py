@@ -13,6 +13,7 @@ from pathlib import Path
 
 from drake_exo.campaign import CampaignSpec, run_campaign
 from drake_exo.cli import run_guarded
+from drake_exo.config_io import COMMAND_LINE, ConfigError
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -43,8 +44,16 @@ def main(argv: list[str] | None = None) -> int:
                         pulse_force=tuple(args.force),
                         initial_error_fraction=args.initial_error,
                         extra_overrides=(*d.extra_overrides, *args.overrides))
+    options = {"runs": "--runs", "duration": "--duration", "seed": "--seed",
+               "mass_scale_spread": "--mass-spread", "disturbance_amplitude": "--disturbance",
+               "pulse_onset": "--onset", "pulse_force": "--force",
+               "initial_error_fraction": "--initial-error"}
 
     def run() -> int:
+        try:
+            spec.validate()
+        except ConfigError as e:  # name the option that gave the value
+            raise ConfigError(COMMAND_LINE, options.get(e.field, e.field), e.reason) from None
         run_campaign(spec, args.out, workers=args.workers, overwrite=args.overwrite)
         print((Path(args.out) / "campaign.md").read_text())
         return 0

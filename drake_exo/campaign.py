@@ -30,6 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_exo.config_io import check_positive
+
 __all__ = ["CampaignSpec", "run_campaign", "run_one", "sample_overrides", "summarize_runs"]
 
 
@@ -53,6 +55,34 @@ class CampaignSpec:
     #: Overrides applied to every run; by default windows that the short horizon cuts are
     #: still latched (so Theorem 3 is checked on them).
     extra_overrides: tuple[str, ...] = ("reshaping.past_end_policy=run_past",)
+
+    def validate(self, source: str = "campaign") -> None:
+        """Raises ConfigError naming the field of a value no campaign can mean."""
+        from drake_exo.config_io import ConfigError, check_finite, check_nonnegative
+        from drake_exo.scenario import MAX_DURATION
+
+        if isinstance(self.runs, bool) or not 1 <= self.runs <= 100_000:
+            raise ConfigError(source, "runs", f"needs an integer in [1, 100000], got "
+                              f"{self.runs!r}")
+        check_positive(source, "duration", self.duration, maximum=MAX_DURATION, unit=" s")
+        check_nonnegative(source, "seed", self.seed)
+        for name in ("mass_scale_spread", "disturbance_amplitude", "pulse_duration",
+                     "pulse_rise_time", "initial_error_fraction"):
+            check_nonnegative(source, name, getattr(self, name))
+        if not self.mass_scale_spread < 1.0:
+            raise ConfigError(source, "mass_scale_spread",
+                              f"must be < 1 (a mass scale must stay > 0), got "
+                              f"{self.mass_scale_spread}")
+        if not self.initial_error_fraction < 1.0:
+            raise ConfigError(source, "initial_error_fraction",
+                              f"must be < 1 (inside the barrier, Theorem 5), got "
+                              f"{self.initial_error_fraction}")
+        for name in ("pulse_onset", "pulse_force"):
+            value = getattr(self, name)
+            check_finite(source, name, list(value))
+            if len(value) != 2 or not 0 <= value[0] <= value[1]:
+                raise ConfigError(source, name, f"needs [low, high] with 0 <= low <= high, "
+                                  f"got {list(value)}")
 
 
 def sample_overrides(spec: CampaignSpec, k_d: float, rng: np.random.Generator) -> list[str]:
@@ -166,6 +196,7 @@ def run_campaign(spec: CampaignSpec, out: Path, workers: int | None = None,
     from drake_exo.output_folder import StagedFolder
     from drake_exo.scenario import load_scenario, scenario_path
 
+    spec.validate()
     path = str(scenario_path(spec.scenario).resolve())
     base = load_scenario(path)
     folder = StagedFolder(out, "campaign", overwrite)

@@ -73,8 +73,8 @@ def check_output_folder(out: str | Path, overwrite: bool = False, option: str = 
         raise _refuse(option, f"{out!s} is the home folder or the filesystem root; name a "
                               "new folder")
     if path.is_symlink() or (path.exists() and not path.is_dir()):
-        raise _refuse(option, f"{path} exists and is not a folder; it is left untouched: "
-                              "name a new folder")
+        raise _refuse(option, f"{out!s} exists and is not a folder (or is a symbolic link); "
+                              "it is left untouched: name a new folder")
     if path.is_dir():
         try:
             empty = not any(path.iterdir())

@@ -21,6 +21,7 @@ from drake_exo.config_io import (
     check_nonnegative,
     check_positive,
     load_typed,
+    read_text,
 )
 from drake_exo.desired_trajectory import DesiredTrajectoryConfig
 from drake_exo.disturbance import DisturbanceConfig
@@ -164,6 +165,11 @@ def load_scenario(name_or_path: str | Path | None = None,
     if not path.is_file():
         raise ConfigError(str(path), "<file>", "no such scenario file")
     scenario = load_typed(Scenario, filename=path)
+    text = read_text(path)
+    if not any(line.strip() and not line.lstrip().startswith("#")
+               for line in text.splitlines()):
+        raise ConfigError(str(path), "<file>", "holds no settings (it is empty or only "
+                          "comments): not a scenario file")
     blamed = {}
     for override in overrides:
         source = _override_source(override)

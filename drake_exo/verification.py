@@ -188,10 +188,22 @@ def load_results(results: Path, with_summary: bool = False):
 
 
 def _check_scenario_numbers(scenario: Scenario) -> None:
-    """The values the claims compute with must be numbers of the right size (the gains'
-    *ranges* are claims, not errors)."""
+    """Every section but the controller must pass the scenario's own validation; the
+    controller's values must be numbers of the right size (the gains' *ranges* are claims,
+    not errors). A relative ``csv_file`` resolved against the original scenario's folder,
+    and ‖z1(0)‖ against k_d (a claim), are not checked here."""
+    import copy
+
+    from drake_exo.blf_adaptive_controller import ControllerConfig
     from drake_exo.config_io import check_finite
 
+    probe = copy.copy(scenario)
+    probe.controller = ControllerConfig()
+    try:
+        probe.validate()
+    except ConfigError as e:
+        if e.field not in ("initial_joint_error", "human_force.csv_file"):
+            raise
     c = scenario.controller
     check_finite(scenario.source, "controller.k_d", c.k_d)
     for name in ("K1", "K2", "Kr", "K_d", "Gamma_D", "Gamma_C", "Gamma_G", "Gamma_d",

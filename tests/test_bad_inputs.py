@@ -203,6 +203,8 @@ CASES = [
                                         "n"], 2, ["s.yaml", "not valid YAML"]),
     ("scenario-a-list", lambda b, r: ["simulate", _write(b, "s.yaml", "- 1\n- 2\n"), "--out",
                                       "n"], 2, ["s.yaml", "expected a mapping"]),
+    ("scenario-only-a-comment", lambda b, r: ["simulate", _write(b, "s.yaml", "# to do\n"),
+                                              "--out", "n"], 2, ["s.yaml", "no settings"]),
     ("subjects-only-a-comment", lambda b, r: ["simulate", "--set", "subject.subjects_file=" +
                                               _write(b, "subj.yaml", "# nothing here\n"),
                                               "--out", "n"], 2, ["subject.name", "unknown"]),
@@ -246,6 +248,14 @@ CASES = [
      ["--out", "current folder"]),
     ("monte-carlo-out-foreign", lambda b, r: ("monte_carlo", ["--out", "mine", "--runs", "1"]),
      2, ["--out", "marker"]),
+    ("monte-carlo-runs-zero", lambda b, r: ("monte_carlo", ["--out", "mc", "--runs", "0"]), 2,
+     ["--runs", "[1, 100000]"]),
+    ("monte-carlo-duration-inf", lambda b, r: ("monte_carlo", ["--out", "mc", "--duration",
+                                                               "inf"]), 2,
+     ["--duration", "finite"]),
+    ("verify-scenario-bad-value", lambda b, r: ["verify", str(_edit_scenario(
+        _copy_run(r, b / "run"), "reshaping", "num_waypoints", 3))], 2,
+     ["scenario.yaml", "reshaping.num_waypoints", ">= 5"]),
     ("reproduce-figures-out-file", lambda b, r: ("reproduce_figures", ["--out", "notes.txt"]), 2,
      ["--out", "not a folder"]),
     ("lyapunov-out-empty", lambda b, r: ("lyapunov_boundedness", ["--out", ""]), 2,
@@ -285,6 +295,15 @@ def _shorten(folder: Path, name: str) -> Path:
 
 def _garble(folder: Path, name: str) -> Path:
     (folder / name).write_text("{{{ not [ what you think\n")
+    return folder
+
+
+def _edit_scenario(folder: Path, section: str, key: str, value) -> Path:
+    from pydrake.common.yaml import yaml_dump, yaml_load
+
+    tree = yaml_load(filename=str(folder / "scenario.yaml"))
+    tree[section][key] = value
+    (folder / "scenario.yaml").write_text(yaml_dump(tree))
     return folder
 
 
