@@ -164,24 +164,46 @@ class StagedFolder:
 
     def commit(self) -> Path:
         """Marks the staging folder as ours and renames it to the target, replacing an empty
-        folder or (with ``overwrite``) an earlier output folder of ours."""
-        check_output_folder(self.out, self.overwrite, self.option)  # it may have changed
-        (self.staging / STAGING_MARKER).unlink(missing_ok=True)
-        (self.staging / MARKER).write_text(json.dumps(dict(
-            written_by="drake_exo", kind=self.kind, version=__version__)), encoding="utf-8")
-        if self.out.exists():
-            trash = Path(tempfile.mkdtemp(
-                prefix=f".{self.out.name}.old-{socket.gethostname()}-{os.getpid()}-",
-                dir=self.out.parent))
-            (trash / STAGING_MARKER).write_text(
-                json.dumps(dict(host=socket.gethostname(), pid=os.getpid())), encoding="utf-8")
-            os.replace(self.out, trash / self.out.name)
-            os.replace(self.staging, self.out)
-            shutil.rmtree(trash, ignore_errors=True)
-        else:
-            os.replace(self.staging, self.out)
+        folder or (with ``overwrite``) an earlier output folder of ours. On any failure the
+        staging folder is removed and the target is left as it was."""
+        try:
+            check_output_folder(self.out, self.overwrite, self.option)  # it may have changed
+            (self.staging / STAGING_MARKER).unlink(missing_ok=True)
+            (self.staging / MARKER).write_text(json.dumps(dict(
+                written_by="drake_exo", kind=self.kind, version=__version__)),
+                encoding="utf-8")
+            if self.out.exists():
+                self._replace_existing()
+            else:
+                os.replace(self.staging, self.out)
+        except BaseException as e:
+            self.abort()
+            if isinstance(e, OSError):
+                raise OSError(f"cannot move the results into place at {self.out}: "
+                              f"{e.strerror or e}") from None
+            raise
         self._done = True
         return self.out
+
+    def _replace_existing(self) -> None:
+        host = socket.gethostname()
+        trash = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.old-{host}-{os.getpid()}-",
+                                      dir=self.out.parent))
+        (trash / STAGING_MARKER).write_text(json.dumps(dict(host=host, pid=os.getpid())),
+                                            encoding="utf-8")
+        old = trash / self.out.name
+        try:
+            os.replace(self.out, old)
+        except OSError:
+            shutil.rmtree(trash, ignore_errors=True)
+            raise
+        try:
+            os.replace(self.staging, self.out)
+        except BaseException:
+            os.replace(old, self.out)  # put the earlier folder back
+            shutil.rmtree(trash, ignore_errors=True)
+            raise
+        shutil.rmtree(trash, ignore_errors=True)
 
     def abort(self) -> None:
         """Removes the staging folder (the target is untouched)."""

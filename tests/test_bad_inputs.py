@@ -23,6 +23,7 @@ import pytest
 
 from drake_exo import MODELS_DIR
 from drake_exo.cli import main
+from drake_exo.config_io import ConfigError
 from drake_exo.human_force import load_force_record
 from drake_exo.output_folder import MARKER, STAGING_MARKER
 from drake_exo.results import ResultsWriter
@@ -373,6 +374,17 @@ def test_stale_staging_of_a_dead_process_is_removed(sandbox, capsys):
     assert live.is_dir()  # its process (this one) is alive
     assert legacy.is_dir() and str(legacy) in err  # cannot be attributed: named, kept
     assert not writer.staging.exists()
+
+
+def test_commit_refuses_a_target_that_appeared_meanwhile(sandbox):
+    writer = ResultsWriter(sandbox / "run")
+    (writer.path / "summary.json").write_text("{}")
+    (sandbox / "run").mkdir()  # another program writes there while we simulate
+    (sandbox / "run" / "its_data.csv").write_text("1,2\n")
+    with pytest.raises(ConfigError, match="--out"):
+        writer.commit()
+    assert not writer.staging.exists()
+    assert [p.name for p in (sandbox / "run").iterdir()] == ["its_data.csv"]
 
 
 def test_csv_header_with_a_utf8_bom_is_accepted(tmp_path):
