@@ -149,6 +149,24 @@ def run_one(task: dict) -> dict:
     return record
 
 
+def _ignore_sigint() -> None:
+    """Worker initializer: Ctrl-C reaches the whole process group; the parent handles it
+    (and stops the workers), so workers do not print a traceback each."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _stop(pool: concurrent.futures.ProcessPoolExecutor) -> None:
+    """Cancels the pending runs and terminates this pool's worker processes."""
+    processes = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join(timeout=10.0)
+
+
 def summarize_runs(records: list[dict]) -> dict:
     """Pass rate of the runs (every claim pass or n/a) and, per claim, pass/fail/n/a counts
     and the worst margin with the run it came from."""
@@ -218,12 +236,18 @@ def _run_campaign(spec: CampaignSpec, path: str, base, out: Path, workers: int |
     workers = workers or os.cpu_count() or 1
     records = []
     context = multiprocessing.get_context("spawn")
-    with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context) as pool:
+    pool = concurrent.futures.ProcessPoolExecutor(workers, mp_context=context,
+                                                  initializer=_ignore_sigint)
+    try:
         for record in pool.map(run_one, tasks):
             records.append(record)
             if progress:
                 print(f"run {record['index']:3d}: {record['status']:14s} "
                       f"{record['wall_time_s']:6.1f} s", flush=True)
+    except BaseException:  # Ctrl-C, SIGTERM: stop the workers now, not after every run
+        _stop(pool)
+        raise
+    pool.shutdown()
     summary = summarize_runs(records)
     summary["spec"] = dataclasses.asdict(spec)
     (out / "campaign.json").write_text(json.dumps(dict(summary=summary, runs=records),

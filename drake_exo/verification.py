@@ -739,26 +739,32 @@ def plot(v: Verification, out: Path, title: str = "") -> list[Path]:
     plt.close(fig)
 
     L = v.series["lyapunov"]
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
     for name in ("V1", "V2", "V3"):
         a1.semilogy(L["t"], np.maximum(L[name], 1e-12), label=name)
     if "comparison" in L:
         a1.semilogy(L["t"], L["comparison"], "k--",
                     label=r"$(V_3(0) - Z/\kappa)\,e^{-\kappa t} + Z/\kappa$ (66)")
     a1.set(ylabel="V", title="Lyapunov functions (32), (38), (54)")
-    a1.legend(fontsize=8)
-    a2.plot(L["t"], L["V3dot"], label=r"$\dot V_3$ (derivative of the logged $V_3$)")
-    panel = r"(62): $\dot V_3 \leq -\kappa V_3 + Z$"
+    a1.legend(fontsize=8, ncol=2, framealpha=0.9)
+    a2.plot(L["t"], L["V3dot"])
+    a2.set(ylabel=r"$\dot V_3$ [1/s]",
+           title=r"$\dot V_3$, the derivative of the logged $V_3$ (not the formula under test)")
+    # The bound −κV3 + Z sits orders of magnitude above V̇3 (DESIGN 6): on V̇3's axis it is
+    # off scale, so (62) gets its own panel, the slack −κV3 + Z − V̇3 against 0.
     if np.isfinite(L["kappa"]) and np.all(np.isfinite(L["V3"])):
-        bound = L["Z"] - L["kappa"] * L["V3"]
-        a2.plot(L["t"], bound, "r--", label=r"$-\kappa V_3 + Z$")
-        panel += f"; min slack {np.nanmin(bound - L['V3dot']):.3g}"
-    # The bound sits orders of magnitude above V̇3 (DESIGN 6): a symmetric log scale shows
-    # both, linear within ±max|V̇3|.
-    scale = float(np.nanmax(np.abs(L["V3dot"]), initial=0.0))
-    a2.set_yscale("symlog", linthresh=max(scale, 1e-9))
-    a2.set(xlabel="t [s]", ylabel="1/s (symlog)", title=panel)
-    a2.legend(fontsize=8)
+        slack = L["Z"] - L["kappa"] * L["V3"] - L["V3dot"]
+        a3.plot(L["t"], slack, "g", label=r"slack $-\kappa V_3 + Z - \dot V_3$")
+        a3.axhline(0.0, color="r", ls="--", lw=1, label="(62) fails below")
+        top = float(np.nanmax(slack, initial=0.0))
+        a3.set_ylim(min(float(np.nanmin(slack, initial=0.0)), 0.0) - 0.05 * abs(top),
+                    1.1 * max(top, 0.0) + 1e-12)
+        a3.set_title(rf"(62): $\dot V_3 \leq -\kappa V_3 + Z$; min slack "
+                     rf"{np.nanmin(slack):.3g} 1/s")
+        a3.legend(fontsize=8, loc="center right")
+    else:
+        a3.set_title("(62): κ or V3 not finite, slack not shown")
+    a3.set(xlabel="t [s]", ylabel="slack [1/s]")
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     paths.append(out / "lyapunov.png")
@@ -770,7 +776,7 @@ def plot(v: Verification, out: Path, title: str = "") -> list[Path]:
     for w in P["windows"]:
         sel = (P["t"] > w["t_i"] + 1e-9) & (P["t"] <= w["t_i"] + w["length"] + 1e-9)
         ax.semilogy(P["t"][sel] - w["t_i"], np.maximum(P["gap"][sel], 1e-12), lw=1,
-                    label=f"gap, t_i = {w['t_i']:.2f} s")
+                    label=rf"gap, $t_i$ = {w['t_i']:.2f} s")
     tt = np.linspace(0.0, max([w["length"] for w in P["windows"]], default=1.0), 50)
     ax.semilogy(tt, np.exp(-P["linear_rate"] * tt), "k:",
                 label=r"$e^{-\lambda r t}$, $r$ = slowest rate of $(I+H^T)H$")
@@ -780,7 +786,7 @@ def plot(v: Verification, out: Path, title: str = "") -> list[Path]:
     ax.axhline(FINE_TOLERANCE, color="r", lw=0.8)
     ax.axvline(P["settling_time"], color="g", lw=0.8)
     ax.axvline(P["fine_time"], color="g", lw=0.8)
-    ax.set(xlabel="t − t_i [s]", ylabel="relative gap", title="Theorem 3: PDNN (27)",
+    ax.set(xlabel=r"$t - t_i$ [s]", ylabel="relative gap", title="Theorem 3: PDNN (27)",
            ylim=(1e-7, 2))
     ax.legend(fontsize=7, ncol=2)
     fig.suptitle(title, fontsize=9)
