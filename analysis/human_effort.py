@@ -9,8 +9,10 @@ with ``reshaping.enabled`` true and false, and prints ∫‖F_h‖² dt [N² s] 
 import argparse
 import json
 
+from drake_exo.cli import run_guarded
+from drake_exo.config_io import COMMAND_LINE, check_positive
 from drake_exo.results import summarize
-from drake_exo.scenario import load_scenario
+from drake_exo.scenario import MAX_DURATION, load_scenario
 from drake_exo.simulation import simulate
 
 
@@ -21,17 +23,23 @@ def human_effort(scenario_name: str, reshaping: bool, duration: float | None) ->
                                           "real_time_factor")}
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("scenario", nargs="?", default="virtual_human")
     parser.add_argument("--duration", type=float, default=None)
-    args = parser.parse_args()
-    on = human_effort(args.scenario, True, args.duration)
-    off = human_effort(args.scenario, False, args.duration)
-    print(json.dumps({"reshaping_on": on, "reshaping_off": off,
-                      "effort_ratio_on_over_off": on["human_effort"] / off["human_effort"]},
-                     indent=1))
-    return 0
+    args = parser.parse_args(argv)
+
+    def run() -> int:
+        if args.duration is not None:
+            check_positive(COMMAND_LINE, "--duration", args.duration, maximum=MAX_DURATION)
+        on = human_effort(args.scenario, True, args.duration)
+        off = human_effort(args.scenario, False, args.duration)
+        print(json.dumps({"reshaping_on": on, "reshaping_off": off,
+                          "effort_ratio_on_over_off": on["human_effort"] / off["human_effort"]},
+                         indent=1))
+        return 0
+
+    return run_guarded(run, "human_effort")
 
 
 if __name__ == "__main__":

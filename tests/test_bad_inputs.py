@@ -257,6 +257,10 @@ CASES = [
     ("verify-scenario-bad-value", lambda b, r: ["verify", str(_edit_scenario(
         _copy_run(r, b / "run"), "reshaping", "num_waypoints", 3))], 2,
      ["scenario.yaml", "reshaping.num_waypoints", ">= 5"]),
+    ("human-effort-duration-inf", lambda b, r: ("human_effort", ["--duration", "inf"]), 2,
+     ["--duration", "finite"]),
+    ("lyapunov-results-root-foreign", lambda b, r: ("lyapunov_boundedness", [
+        "--results-root", "mine", "--scenarios", "subject1"]), 2, ["subject1", "no such folder"]),
     ("reproduce-figures-out-file", lambda b, r: ("reproduce_figures", ["--out", "notes.txt"]), 2,
      ["--out", "not a folder"]),
     ("lyapunov-out-empty", lambda b, r: ("lyapunov_boundedness", ["--out", ""]), 2,
