@@ -75,7 +75,9 @@ class ForceSensorConfig:
                 raise ConfigError(source, f"{prefix}.{name}", f"must be finite, got {values}")
         check_nonnegative(source, f"{prefix}.noise_std", self.noise_std)
         check_nonnegative(source, f"{prefix}.deadband", self.deadband)
-        check_nonnegative(source, f"{prefix}.cutoff_frequency", self.cutoff_frequency)
+        # Above 10 kHz a continuous filter (sampled: false) would stall the integrator.
+        check_nonnegative(source, f"{prefix}.cutoff_frequency", self.cutoff_frequency,
+                          maximum=1e4, unit=" Hz")
         # Above 100 kHz the sensor's discrete updates would stall a run.
         check_positive(source, f"{prefix}.sample_rate", self.sample_rate, maximum=1e5,
                        unit=" Hz")

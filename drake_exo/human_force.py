@@ -150,6 +150,7 @@ class IntentInterval:
 
     def validate(self, source: str, field: str) -> None:
         check_nonnegative(source, f"{field}.start", self.start)
+        check_nonnegative(source, f"{field}.end", self.end)
         if not self.end > self.start:
             raise ConfigError(source, f"{field}.end",
                               f"must be > start = {self.start}, got {self.end}")

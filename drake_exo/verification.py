@@ -615,8 +615,13 @@ def run_verification(results: Path, out: Path | None = None, plots: bool = True,
     default = out is None
     out = results / "verification" if default else out
     scenario, signals, summary = load_results(results, with_summary=True)
-    from drake_exo.output_folder import StagedFolder
+    from drake_exo.config_io import COMMAND_LINE
+    from drake_exo.output_folder import StagedFolder, check_output_folder
 
+    target = check_output_folder(out, overwrite or default)
+    if target == results.resolve() or target in results.resolve().parents:
+        raise ConfigError(COMMAND_LINE, "--out", f"{out} would replace the results folder "
+                          f"{results} being verified; name a new folder")
     folder = StagedFolder(out, "verification", overwrite=overwrite or default)
     try:
         v = verify(scenario, signals)

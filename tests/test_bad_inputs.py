@@ -11,6 +11,7 @@ figures. Interrupts (SIGINT, SIGTERM) need a real process: they run as subproces
 import importlib.util
 import json
 import os
+import select
 import signal
 import socket
 import subprocess
@@ -106,6 +107,9 @@ CASES = [
      ["--out", "home folder"]),
     ("verify-out-dot", lambda b, r: ["verify", str(_copy_run(r, b / "run")), "--out", "."], 2,
      ["--out", "current folder"]),
+    ("verify-out-is-the-results", lambda b, r: ["verify", str(_copy_run(r, b / "run")),
+                                                "--out", "run", "--overwrite"], 2,
+     ["--out", "would replace the results folder"]),
     ("verify-out-foreign", lambda b, r: ["verify", str(_copy_run(r, b / "run")), "--out",
                                          "mine"], 2, ["--out", "marker"]),
     ("diagram-out-pdf", lambda b, r: ["diagram", "--out", "x.pdf"], 2, ["--out", ".svg"]),
@@ -182,6 +186,11 @@ CASES = [
     ("pulse-onset-inf", lambda b, r: ["simulate", "--set", "human_force.pulses=[{onset: .inf, "
                                       "duration: 1.0, amplitude: [1.0, 0.0]}]", "--out", "n"],
      2, ["human_force.pulses[0].onset"]),
+    ("intent-end-inf", lambda b, r: ["simulate", "--set", "human_force.virtual_human.intervals="
+                                     "[{start: 1.0, end: .inf}]", "--out", "n"], 2,
+     ["human_force.virtual_human.intervals[0].end", "finite"]),
+    ("cutoff-huge", lambda b, r: ["simulate", "--set", "human_force.sensor.cutoff_frequency=1e7",
+                                  "--out", "n"], 2, ["cutoff_frequency", "<= 10000 Hz"]),
     ("disturbance-frequency-inf", lambda b, r: ["simulate", "--set",
                                                 "disturbance.frequency=.inf", "--out", "n"], 2,
      ["disturbance.frequency"]),
@@ -442,15 +451,25 @@ def _interrupt(tmp_path: Path, signum: int) -> tuple[int, str, str]:
         text=True, env=env)
     lines = []
     deadline = time.monotonic() + 120.0
-    for line in proc.stderr:  # the progress lines start with "[ 10%]" once simulating
-        lines.append(line)
-        if line.startswith("[") or time.monotonic() > deadline:
-            break
-    assert any(line.startswith("[") for line in lines), "".join(lines)
-    assert list(tmp_path.glob(".run.partial-*")), "the run should be staging its results"
-    proc.send_signal(signum)
-    rest = proc.stderr.read()
-    return proc.wait(timeout=60), "".join(lines) + rest, rest
+    try:
+        # The progress lines start with "[ 10%]" once the simulation runs.
+        while not any(line.startswith("[") for line in lines):
+            ready, _, _ = select.select([proc.stderr], [], [], 1.0)
+            if ready:
+                line = proc.stderr.readline()
+                if not line:
+                    break  # the process ended
+                lines.append(line)
+            assert time.monotonic() < deadline, "no progress line: " + "".join(lines)
+        assert any(line.startswith("[") for line in lines), "".join(lines)
+        assert list(tmp_path.glob(".run.partial-*")), "the run should be staging its results"
+        proc.send_signal(signum)
+        rest = proc.stderr.read()
+        return proc.wait(timeout=60), "".join(lines) + rest, rest
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
 
 
 @pytest.mark.parametrize(("signum", "code", "word"), [(signal.SIGINT, 130, "interrupted"),
