@@ -22,12 +22,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import drake_exo.figures  # noqa: F401  (matplotlib's caches are set up before HOME moves)
 from drake_exo import MODELS_DIR
 from drake_exo.cli import main
 from drake_exo.config_io import ConfigError
 from drake_exo.human_force import load_force_record
 from drake_exo.output_folder import MARKER, STAGING_MARKER
 from drake_exo.results import ResultsWriter
+from drake_exo.scenario import Scenario
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = ["--duration", "0.05", "--no-figures", "--quiet"]
@@ -349,6 +351,49 @@ def test_bad_input(setup, code, words, sandbox, tiny_run, capsys):
     for word in words:
         assert word in err, (word, err)
     assert _tree(sandbox) == before  # nothing written, replaced or deleted; no staging left
+
+
+def _float_fields(schema, prefix: str = ""):
+    """Dotted paths of every float (or list-of-float) field of the scenario, found by walking
+    the dataclasses, so a field added later is covered without editing this file."""
+    import types
+    import typing
+
+    from drake_exo.config_io import _fields_of
+
+    for name, kind in _fields_of(schema).items():
+        path = f"{prefix}{name}"
+        options = [a for a in typing.get_args(kind) if a is not type(None)]
+        if typing.get_origin(kind) in (typing.Union, types.UnionType) and options:
+            kind = options[0]
+        if _fields_of(kind) is not None:
+            yield from _float_fields(kind, path + ".")
+        elif kind is float:
+            yield path, False
+        elif typing.get_origin(kind) in (list, tuple) and typing.get_args(kind)[:1] == (float,):
+            yield path, True
+
+
+FLOAT_FIELDS = list(_float_fields(Scenario))
+
+
+def test_every_float_field_is_found():
+    names = {path for path, _ in FLOAT_FIELDS}
+    assert len(names) > 50
+    assert {"duration", "simulator.accuracy", "reshaping.settling_time", "impedance.inertia",
+            "human_force.sensor.sample_rate", "controller.K_d", "subject.body_mass"} <= names
+
+
+@pytest.mark.parametrize("value", [".inf", ".nan", "-.inf"])
+@pytest.mark.parametrize(("field", "is_list"), FLOAT_FIELDS, ids=[f for f, _ in FLOAT_FIELDS])
+def test_every_float_field_refuses_non_finite(field, is_list, value, sandbox, capsys):
+    option = f"{field}=[{value}, {value}]" if is_list else f"{field}={value}"
+    before = _tree(sandbox)
+    assert main(["simulate", "--set", option, "--out", "n"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert f"'{field}" in err and f"--set {option}" in err, err  # the field and the option
+    assert _tree(sandbox) == before
 
 
 def test_overwrite_replaces_only_an_earlier_results_folder(tiny_run, sandbox, capsys):
