@@ -155,11 +155,14 @@ def _build_inner_loop(scenario: Scenario, exo: ExoskeletonPlant, kinematics):
 
 def _reachable_start(scenario: Scenario, desired: DesiredTrajectory,
                      kinematics: ArmKinematics) -> np.ndarray:
-    """q0 = Ω⁻¹(x_d*(0)), after checking that x_d*(t) stays in the workspace over the run
-    (sampled every 10 ms, at most 20,001 points): a path out of reach is a bad scenario
-    (ConfigError), not a failed run."""
+    """q0 = Ω⁻¹(x_d*(0)), after checking that x_d*(t) stays in the workspace over the run: a
+    path out of reach is a bad scenario (ConfigError), not a failed run. x_d* is periodic
+    after its ramp, so [0, min(duration, ramp_time + period)] is sampled every 5 ms (at most
+    100,001 samples)."""
     field = "desired_trajectory.start"
-    times = np.linspace(0.0, scenario.duration, min(20001, int(scenario.duration / 0.01) + 2))
+    config = scenario.desired_trajectory
+    horizon = min(scenario.duration, config.ramp_time + config.period)
+    times = np.linspace(0.0, horizon, min(int(horizon / 0.005) + 2, 100_001))
     for t in times:
         try:
             q = kinematics.inverse(desired(float(t))[0])
