@@ -150,7 +150,8 @@ def blame_overrides(error: ConfigError, overrides: dict[str, str]) -> ConfigErro
     ``overrides`` maps a dotted field (``controller.k_d``, ``duration``) to the option as
     typed (``--set controller.k_d=-1``, ``--duration inf``)."""
     for key, option in overrides.items():
-        if error.field == key or error.field.startswith((f"{key}.", f"{key}[")):
+        if (error.field == key or error.field.startswith((f"{key}.", f"{key}["))
+                or key.startswith(f"{error.field}.")):  # an error about the whole section
             return ConfigError(f"{COMMAND_LINE} ({option})", error.field, error.reason)
     return error
 

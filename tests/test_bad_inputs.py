@@ -185,6 +185,11 @@ CASES = [
                                         "desired_trajectory.start=[2.0, 0.0]", "--out", "n"], 2,
      ["--set desired_trajectory.start=[2.0, 0.0]", "'desired_trajectory.start'",
       "out of reach"]),
+    ("path-leaves-workspace", lambda b, r: ["simulate", "--duration", "3", "--no-figures",
+                                            "--set",
+                                            "desired_trajectory.amplitude=[0.5, 0.5]", "--out",
+                                            "n"], 2,
+     ["--set desired_trajectory.amplitude=[0.5, 0.5]", "'desired_trajectory'", "out of reach"]),
     ("pulse-onset-inf", lambda b, r: ["simulate", "--set", "human_force.pulses=[{onset: .inf, "
                                       "duration: 1.0, amplitude: [1.0, 0.0]}]", "--out", "n"],
      2, ["human_force.pulses[0].onset"]),
