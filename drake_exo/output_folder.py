@@ -13,6 +13,10 @@ clone`` and ``cmake`` users expect:
   ours (it holds the ``MARKER`` file) and ``overwrite`` is set (``--overwrite``);
 - anything else that exists is refused, untouched.
 
+Folders filled progressively and resumed later (a campaign streaming one record per run) use
+``claim_output_folder`` instead: same rules, the folder is created and marked at once, and
+``resume`` accepts an earlier folder of the same kind.
+
 A staging folder left behind by a killed process (SIGKILL, a crash) is removed by the next
 run that writes next to it, once its process is gone; one this code cannot attribute (no
 staging marker, another host) is named in a warning instead.
@@ -31,8 +35,8 @@ from pathlib import Path
 from drake_exo import __version__
 from drake_exo.config_io import COMMAND_LINE, ConfigError
 
-__all__ = ["MARKER", "STAGING_MARKER", "StagedFolder", "check_output_folder", "is_ours",
-           "read_marker", "remove_stale_staging"]
+__all__ = ["MARKER", "STAGING_MARKER", "StagedFolder", "check_output_folder",
+           "claim_output_folder", "is_ours", "read_marker", "remove_stale_staging"]
 
 #: The file that marks a finished output folder of ours (JSON: writer, kind, version).
 MARKER = ".drake_exo"
@@ -58,10 +62,9 @@ def _refuse(option: str, reason: str) -> ConfigError:
     return ConfigError(COMMAND_LINE, option, reason)
 
 
-def check_output_folder(out: str | Path, overwrite: bool = False, option: str = "--out"
-                        ) -> Path:
-    """The resolved target, or ConfigError naming ``option`` if writing it could destroy
-    anything that is not an earlier output folder of ours (module docstring)."""
+def _location(out: str | Path, option: str) -> Path:
+    """The resolved target, refusing '', the current folder and those above it, the home
+    folder, the root and an existing non-folder."""
     if str(out).strip() == "":
         raise _refuse(option, "is empty (an unset variable?); name a new folder")
     path = Path(out).expanduser().resolve()
@@ -72,24 +75,76 @@ def check_output_folder(out: str | Path, overwrite: bool = False, option: str = 
     if path == home or path == Path(path.anchor):
         raise _refuse(option, f"{out!s} is the home folder or the filesystem root; name a "
                               "new folder")
-    if path.is_symlink() or (path.exists() and not path.is_dir()):
-        raise _refuse(option, f"{out!s} exists and is not a folder (or is a symbolic link); "
-                              "it is left untouched: name a new folder")
-    if path.is_dir():
-        try:
-            empty = not any(path.iterdir())
-        except OSError as e:
-            raise _refuse(option, f"cannot read {path}: {e.strerror or e}") from None
-        if empty:
-            return path
+    if path.exists() and not path.is_dir():
+        raise _refuse(option, f"{out!s} exists and is not a folder; it is left untouched: "
+                              "name a new folder")
+    return path
+
+
+def _is_empty(path: Path, option: str) -> bool:
+    try:
+        return not any(path.iterdir())
+    except OSError as e:
+        raise _refuse(option, f"cannot read {path}: {e.strerror or e}") from None
+
+
+def _foreign(path: Path, option: str) -> ConfigError:
+    return _refuse(option, f"{path} is a folder holding files not written by drake-exo (no "
+                           f"{MARKER} marker); it is left untouched: name a new or empty "
+                           "folder")
+
+
+def check_output_folder(out: str | Path, overwrite: bool = False, option: str = "--out"
+                        ) -> Path:
+    """The resolved target, or ConfigError naming ``option`` if writing it could destroy
+    anything that is not an earlier output folder of ours (module docstring)."""
+    path = _location(out, option)
+    if path.is_dir() and not _is_empty(path, option):
         marker = read_marker(path)
         if marker is None:
-            raise _refuse(option, f"{path} is a folder holding files not written by drake-exo "
-                                  f"(no {MARKER} marker); it is left untouched: name a new "
-                                  "or empty folder")
+            raise _foreign(path, option)
         if not overwrite:
             raise _refuse(option, f"{path} holds earlier {marker.get('kind', 'drake-exo')} "
                                   "results; pass --overwrite to replace them")
+    return path
+
+
+def _write_marker(folder: Path, kind: str) -> None:
+    (folder / MARKER).write_text(json.dumps(dict(
+        written_by="drake_exo", kind=kind, version=__version__)), encoding="utf-8")
+
+
+def claim_output_folder(out: str | Path, kind: str, *, overwrite: bool = False,
+                        resume: bool = False, option: str = "--out") -> Path:
+    """For folders filled progressively and resumable (campaigns streaming one record per
+    run), where staging the whole folder is not wanted: the rules of ``check_output_folder``,
+    then the folder is created (or emptied, with ``overwrite``) and marked at once.
+    ``resume`` continues an earlier folder of the same ``kind`` as it is. Returns the
+    resolved folder."""
+    path = _location(out, option)
+    if path.is_dir() and not _is_empty(path, option):
+        marker = read_marker(path)
+        if marker is None:
+            raise _foreign(path, option)
+        same = marker.get("kind") == kind
+        if resume and same:
+            return path
+        if not overwrite:
+            hint = ("pass --resume to continue it or --overwrite to replace it" if same else
+                    f"it is not a {kind} folder, so it cannot be resumed; pass --overwrite "
+                    "to replace it")
+            raise _refuse(option, f"{path} holds an earlier {marker.get('kind')} folder; "
+                                  f"{hint}")
+    try:
+        if path.is_dir() and not _is_empty(path, option):  # ours, and overwrite is set
+            trash = Path(tempfile.mkdtemp(prefix=f".{path.name}.old-{socket.gethostname()}-"
+                                          f"{os.getpid()}-", dir=path.parent))
+            os.replace(path, trash / path.name)
+            shutil.rmtree(trash, ignore_errors=True)
+        path.mkdir(parents=True, exist_ok=True)
+        _write_marker(path, kind)
+    except OSError as e:
+        raise OSError(f"cannot write to {path}: {e.strerror or e}") from None
     return path
 
 
@@ -169,9 +224,7 @@ class StagedFolder:
         try:
             check_output_folder(self.out, self.overwrite, self.option)  # it may have changed
             (self.staging / STAGING_MARKER).unlink(missing_ok=True)
-            (self.staging / MARKER).write_text(json.dumps(dict(
-                written_by="drake_exo", kind=self.kind, version=__version__)),
-                encoding="utf-8")
+            _write_marker(self.staging, self.kind)
             if self.out.exists():
                 self._replace_existing()
             else:

@@ -450,6 +450,26 @@ def test_commit_refuses_a_target_that_appeared_meanwhile(sandbox):
     assert [p.name for p in (sandbox / "run").iterdir()] == ["its_data.csv"]
 
 
+def test_claim_output_folder_for_resumable_campaigns(sandbox):
+    from drake_exo.output_folder import claim_output_folder
+
+    for bad in ("", ".", "notes.txt", "mine", "home"):
+        with pytest.raises(ConfigError, match="--out"):
+            claim_output_folder(bad, "campaign", resume=True)
+    out = claim_output_folder("mc", "campaign")
+    assert json.loads((out / MARKER).read_text())["kind"] == "campaign"
+    (out / "runs.jsonl").write_text("{}\n")
+    with pytest.raises(ConfigError, match="--resume to continue it or --overwrite"):
+        claim_output_folder("mc", "campaign")
+    assert claim_output_folder("mc", "campaign", resume=True) == out
+    assert (out / "runs.jsonl").is_file()  # resumed as it was
+    with pytest.raises(ConfigError, match="cannot be resumed"):
+        claim_output_folder("mc", "stress_campaign", resume=True)
+    claim_output_folder("mc", "campaign", overwrite=True)
+    assert [p.name for p in out.iterdir()] == [MARKER]
+    assert (sandbox / "mine" / "thesis.tex").is_file() and (sandbox / "notes.txt").is_file()
+
+
 def test_csv_header_with_a_utf8_bom_is_accepted(tmp_path):
     csv = tmp_path / "f.csv"
     csv.write_bytes("\ufefftime,F_x,F_y\n0,0,0\n1,2.5,-1\n".encode())
