@@ -13,6 +13,7 @@ from pydrake.common.yaml import yaml_dump, yaml_load
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from drake_exo import MODELS_DIR
+from drake_exo.actuators import ActuatorConfig
 from drake_exo.blf_adaptive_controller import ControllerConfig
 from drake_exo.config_io import (
     COMMAND_LINE,
@@ -25,6 +26,7 @@ from drake_exo.config_io import (
 )
 from drake_exo.desired_trajectory import DesiredTrajectoryConfig
 from drake_exo.disturbance import DisturbanceConfig
+from drake_exo.encoders import EncoderConfig
 from drake_exo.human_force import HumanForceConfig
 from drake_exo.impedance_model import ImpedanceConfig
 from drake_exo.subjects import SubjectConfig
@@ -45,7 +47,9 @@ MIN_MAX_STEP_SIZE = 1e-6
 
 
 def _default_simulator() -> SimulatorConfig:
-    return SimulatorConfig(integration_scheme="runge_kutta3", accuracy=1e-4,
+    # runge_kutta3 at 1e-3: over the first 6 s of subject1 the joints stay within 5.6e-7 rad
+    # of a run at 1e-7 (8.6e-8 at 1e-4) with 39 % fewer derivative evaluations (README).
+    return SimulatorConfig(integration_scheme="runge_kutta3", accuracy=1e-3,
                            max_step_size=0.01)
 
 
@@ -63,6 +67,9 @@ class Scenario:
     controller: ControllerConfig = dataclasses.field(default_factory=ControllerConfig)
     disturbance: DisturbanceConfig = dataclasses.field(default_factory=DisturbanceConfig)
     simulator: SimulatorConfig = dataclasses.field(default_factory=_default_simulator)
+    #: Fault injection at the joint encoders and the drives (off by default).
+    encoders: EncoderConfig = dataclasses.field(default_factory=EncoderConfig)
+    actuators: ActuatorConfig = dataclasses.field(default_factory=ActuatorConfig)
     #: Simulated time [s].
     duration: float = 20.0
     #: z1(0) = q(0) − q_r*(0) [rad]: the plant starts this far from the reference. Theorem 5
@@ -105,7 +112,7 @@ class Scenario:
         check_finite(self.source, "initial_joint_error", self.initial_joint_error)
         # Sections first: the barrier check below needs a valid controller.k_d.
         for name in ("subject", "desired_trajectory", "human_force", "reshaping", "impedance",
-                     "controller", "disturbance"):
+                     "controller", "disturbance", "encoders", "actuators"):
             section = getattr(self, name)
             if hasattr(section, "validate"):
                 section.validate(self.source)

@@ -455,7 +455,7 @@ def pdnn_claims(scenario: Scenario, s: dict) -> tuple[list[Claim], dict, dict]:
     rho = float(np.linalg.svd(qp.H, compute_uv=False)[-1] ** 2)
     linear_rate = lam * rq.rate_spread(qp.H)[1]
     t_fine = rq.settling_units(cfg.num_waypoints, qp.beta, FINE_TOLERANCE) / lam
-    starts = latch_times(t, gap)  # the sample before each jump of the gap
+    starts = latch_times(s["latch_time"])
     windows = []
     for j, t_i in enumerate(starts):
         end = min(starts[j + 1] if j + 1 < len(starts) else np.inf, t_i + cfg.window, t[-1])
@@ -522,20 +522,36 @@ def pdnn_claims(scenario: Scenario, s: dict) -> tuple[list[Claim], dict, dict]:
 # -- consistency -----------------------------------------------------------------------------
 
 def consistency_claims(scenario: Scenario, s: dict) -> list[Claim]:
-    """The controller's own diagnostics against (30), (32) recomputed from the signals."""
+    """The controller's own diagnostics against (30), (32) recomputed from the signals: from
+    the q it sees, which is the encoders' ``measured_state`` when they are faulty."""
     k_d = float(scenario.controller.k_d)
-    z1 = s["state"][:, :2] - s["q_r"]
+    seen = s["measured_state"] if "measured_state" in s else s["state"]
+    z1 = seen[:, :2] - s["q_r"]
     err_z1 = float(np.max(np.abs(_pair(s, "z1") - z1)))
     V1 = ly.blf_values(z1, k_d)
     finite = np.isfinite(V1)
     err_V1 = float(np.max(np.abs(_diag(s, "V1")[finite] - V1[finite])
                           / np.maximum(1.0, np.abs(V1[finite])))) if finite.any() else np.nan
     return [
-        claim("consistency.z1", "controller's logged z1 equals q − q_r* of the signals",
+        claim("consistency.z1", "controller's logged z1 equals q − q_r* of the signals "
+              "(q as measured)",
               "(30)", err_z1, "<=", 1e-9, "rad"),
         claim("consistency.V1", "controller's logged V1 equals (32) recomputed", "(32)",
               err_V1 if finite.all() else np.inf, "<=", 1e-9, "rad²"),
     ]
+
+
+def _baseline_lyapunov(scenario: Scenario, s: dict) -> tuple[list[Claim], dict, dict]:
+    """For a baseline controller: V1 (32) of its z1 only; Theorem 4's claims are n/a."""
+    kind = scenario.controller.kind
+    t = s["t"]
+    V1 = ly.blf_values(s["state"][:, :2] - s["q_r"], float(scenario.controller.k_d))
+    nan = np.full_like(t, np.nan)
+    series = dict(t=t, V1=V1, V2=nan, V3=nan, V3dot=nan, kappa=np.nan, Z=np.nan)
+    reason = (f"controller.kind = {kind}: Theorem 4 (V2, V3, (62), (66), the compact sets) "
+              f"is about the adaptive laws (45)-(48), which this baseline does not run")
+    return [not_available("theorem4.lyapunov", "V3 analysis of Theorem 4", "(54)-(68)",
+                          reason)], {}, series
 
 
 def verify(scenario: Scenario, signals: dict) -> Verification:
@@ -546,7 +562,10 @@ def verify(scenario: Scenario, signals: dict) -> Verification:
     gains = gain_claims(scenario)
     claims += gains
     gains_ok = all(c.status == "pass" for c in gains)
-    lyap, quantities, series["lyapunov"] = lyapunov_claims(scenario, signals, gains_ok)
+    if getattr(scenario.controller, "kind", "blf_nn") == "blf_nn":
+        lyap, quantities, series["lyapunov"] = lyapunov_claims(scenario, signals, gains_ok)
+    else:  # a baseline (drake_exo.baseline_controllers): Theorem 4 is about (45)-(48)
+        lyap, quantities, series["lyapunov"] = _baseline_lyapunov(scenario, signals)
     claims += lyap
     pdnn, quantities["pdnn"], series["pdnn"] = pdnn_claims(scenario, signals)
     claims += pdnn
