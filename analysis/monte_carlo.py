@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 from drake_exo.campaign import CampaignSpec, run_campaign
-from drake_exo.config_io import ConfigError
+from drake_exo.config_io import COMMAND_LINE, ConfigError
 
 
 def parse_draw(text: str) -> tuple[str, float, float]:
@@ -84,7 +84,15 @@ def spec_from_args(args, d: CampaignSpec) -> CampaignSpec:
 
 def run(spec: CampaignSpec, args) -> int:
     """Runs the campaign; 0 when it completes, 2 on bad input, 130 when interrupted."""
+    options = {"runs": "--runs", "duration": "--duration", "seed": "--seed",
+               "mass_scale_spread": "--mass-spread", "disturbance_amplitude": "--disturbance",
+               "pulse_count": "--pulses", "pulse_onset": "--onset", "pulse_force": "--force",
+               "initial_error_fraction": "--initial-error"}
     try:
+        try:
+            spec.validate()
+        except ConfigError as e:  # name the option that gave the value
+            raise ConfigError(COMMAND_LINE, options.get(e.field, e.field), e.reason) from None
         run_campaign(spec, args.out, scheduler=args.scheduler, workers=args.workers,
                      overwrite=args.overwrite,
                      resume=args.resume, keep_runs=not args.no_run_folders,

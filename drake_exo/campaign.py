@@ -63,6 +63,41 @@ class CampaignSpec:
     #: still latched (so Theorem 3 is checked on them).
     extra_overrides: tuple[str, ...] = ("reshaping.past_end_policy=run_past",)
 
+    def validate(self, source: str = "campaign") -> None:
+        """Raises ConfigError naming the field of a value no campaign can mean."""
+        from drake_exo.config_io import (
+            ConfigError,
+            check_finite,
+            check_nonnegative,
+            check_positive,
+        )
+        from drake_exo.scenario import MAX_DURATION
+
+        for name, top in (("runs", 100_000), ("pulse_count", 100)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not 1 <= value <= top:
+                raise ConfigError(source, name, f"needs an integer in [1, {top}], got "
+                                  f"{value!r}")
+        check_positive(source, "duration", self.duration, maximum=MAX_DURATION, unit=" s")
+        check_nonnegative(source, "seed", self.seed)
+        amplitude = self.disturbance_amplitude
+        check_nonnegative(source, "disturbance_amplitude",
+                          list(amplitude) if isinstance(amplitude, tuple) else amplitude)
+        for name in ("mass_scale_spread", "pulse_duration", "pulse_rise_time",
+                     "initial_error_fraction"):
+            check_nonnegative(source, name, getattr(self, name))
+        for name, why in (("mass_scale_spread", "a mass scale must stay > 0"),
+                          ("initial_error_fraction", "inside the barrier, Theorem 5")):
+            if not getattr(self, name) < 1.0:
+                raise ConfigError(source, name, f"must be < 1 ({why}), got "
+                                  f"{getattr(self, name)}")
+        for name in ("pulse_onset", "pulse_force"):
+            value = getattr(self, name)
+            check_finite(source, name, list(value))
+            if len(value) != 2 or not 0 <= value[0] <= value[1]:
+                raise ConfigError(source, name, f"needs [low, high] with 0 <= low <= high, "
+                                  f"got {list(value)}")
+
 
 def _pair(v) -> str:
     return f"[{v[0]:.6g}, {v[1]:.6g}]"

@@ -145,6 +145,7 @@ def run_campaign(spec: CampaignSpec, out: Path, *, scheduler: str | None = None,
     finished runs are on disk (the summary is then not written).
     """
     wall_start = time.perf_counter()
+    spec.validate()
     out = Path(out)
     tasks = make_tasks(spec, out / "runs" if keep_runs else None)  # validates the draws
     # Refuses '', '.', files and foreign folders; an earlier campaign needs resume/overwrite.
