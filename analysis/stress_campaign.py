@@ -68,6 +68,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="a running Dask scheduler (default: a local cluster)")
     parser.add_argument("--workers", type=int, default=None,
                         help="local cluster size (default: one worker per core)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace --out if it is an earlier drake-exo campaign folder")
     parser.add_argument("--resume", action="store_true")
     parser.add_argument("--no-run-folders", action="store_true",
                         help="keep only the records (remote workers without a shared OUT)")
@@ -77,6 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     start = time.perf_counter()
     try:
         summary = run_campaign(spec, args.out, scheduler=args.scheduler, workers=args.workers,
+                     overwrite=args.overwrite,
                                resume=args.resume, keep_runs=not args.no_run_folders,
                                figures=not args.no_figures)
     except ConfigError as e:

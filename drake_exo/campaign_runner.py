@@ -24,6 +24,7 @@ from pathlib import Path
 from drake_exo.campaign import CampaignSpec, make_tasks, run_one
 from drake_exo.campaign_report import markdown, plot_margins, summarize_runs, write_csv
 from drake_exo.config_io import ConfigError
+from drake_exo.output_folder import claim_output_folder
 
 __all__ = ["RECORDS", "CampaignProgress", "load_records", "run_campaign"]
 
@@ -135,7 +136,7 @@ def _write_atomic(path: Path, text: str) -> None:
 
 def run_campaign(spec: CampaignSpec, out: Path, *, scheduler: str | None = None,
                  workers: int | None = None, resume: bool = False, keep_runs: bool = True,
-                 figures: bool = True, progress: bool = True) -> dict:
+                 figures: bool = True, progress: bool = True, overwrite: bool = False) -> dict:
     """Runs the campaign into OUT (module docstring) and returns the summary.
 
     ``scheduler``: a Dask scheduler address (``tcp://host:8786``); None starts a local
@@ -144,9 +145,11 @@ def run_campaign(spec: CampaignSpec, out: Path, *, scheduler: str | None = None,
     finished runs are on disk (the summary is then not written).
     """
     wall_start = time.perf_counter()
+    spec.validate()
     out = Path(out)
     tasks = make_tasks(spec, out / "runs" if keep_runs else None)  # validates the draws
-    out.mkdir(parents=True, exist_ok=True)
+    # Refuses '', '.', files and foreign folders; an earlier campaign needs resume/overwrite.
+    out = claim_output_folder(out, "campaign", overwrite=overwrite, resume=resume)
     records_path = out / RECORDS
     done = load_records(records_path)
     if done and not resume:

@@ -31,6 +31,7 @@ from pydrake.systems.primitives import Gain, LogVectorOutput, VectorLogSink
 from drake_exo.actuators import AddActuators
 from drake_exo.baseline_controllers import make_controller
 from drake_exo.blf_adaptive_controller import BLFAdaptiveController
+from drake_exo.config_io import ConfigError
 from drake_exo.desired_trajectory import DesiredTrajectory
 from drake_exo.disturbance import DisturbanceSource
 from drake_exo.encoders import Encoders
@@ -39,7 +40,7 @@ from drake_exo.human_force import AddHumanForce
 from drake_exo.impedance_model import ImpedanceModel
 from drake_exo.interaction import HandleForce, InteractionTorque
 from drake_exo.joint_reference import JointReference
-from drake_exo.kinematics import ArmKinematics
+from drake_exo.kinematics import ArmKinematics, WorkspaceError
 from drake_exo.scenario import Scenario
 from drake_exo.trajectory_reshaper import TrajectoryReshaper
 
@@ -86,6 +87,29 @@ def _nominal_plant(scenario: Scenario) -> ExoskeletonPlant:
     return AddExoskeletonPlant(DiagramBuilder(), nominal, scenario.source)
 
 
+def _reachable_start(scenario: Scenario, desired: DesiredTrajectory,
+                     kinematics: ArmKinematics) -> np.ndarray:
+    """q0 = Ω⁻¹(x_d*(0)), after checking that x_d*(t) stays in the workspace over the run: a
+    path out of reach is a bad scenario (ConfigError), not a failed run. x_d* is periodic
+    after its ramp, so [0, min(duration, ramp_time + period)] is sampled every 5 ms (at most
+    100,001 samples)."""
+    field = "desired_trajectory.start"
+    config = scenario.desired_trajectory
+    horizon = min(scenario.duration, config.ramp_time + config.period)
+    times = np.linspace(0.0, horizon, min(int(horizon / 0.005) + 2, 100_001))
+    for t in times:
+        try:
+            q = kinematics.inverse(desired(float(t))[0])
+        except WorkspaceError as e:
+            if t > 0.0:
+                field = "desired_trajectory"
+            raise ConfigError(scenario.source, field,
+                              f"x_d*(t = {t:.2f} s) is out of reach: {e}") from None
+        if t == 0.0:
+            q0 = q
+    return q0
+
+
 def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = None
                   ) -> ExoDiagram:
     """Fig. 2 for ``scenario``: every system named, the useful ports exported by name.
@@ -107,7 +131,7 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
     exo = AddExoskeletonPlant(builder, scenario.subject, scenario.source)
     plant = exo.plant
     kinematics = ArmKinematics(*exo.geometry.lengths)
-    q0 = kinematics.inverse(desired(0.0)[0])
+    q0 = _reachable_start(scenario, desired, kinematics)
     handle = builder.AddNamedSystem(
         "handle_force", HandleForce(plant.GetBodyByName(HANDLE_BODY).index()))
     builder.Connect(handle.get_output_port(), plant.get_applied_spatial_force_input_port())
