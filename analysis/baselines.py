@@ -31,6 +31,7 @@ import numpy as np
 from drake_exo.blf_adaptive_controller import CONTROLLER_KINDS
 from drake_exo.config_io import ConfigError
 from drake_exo.kinematics import WorkspaceError
+from drake_exo.output_folder import StagedFolder
 from drake_exo.scenario import SCENARIOS_DIR, load_scenario
 from drake_exo.simulation import simulate
 
@@ -206,7 +207,10 @@ def _names(text: str | None, allowed: list[str], what: str) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", required=True, type=Path)
+    parser.add_argument("--out", required=True, help="output folder (a new one, or an "
+                        "earlier one of ours with --overwrite)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace --out if it is an earlier drake-exo output folder")
     parser.add_argument("--duration", type=float, default=None,
                         help="simulated time per run [s] (default: each scenario's)")
     parser.add_argument("--scenarios", default=None,
@@ -223,29 +227,39 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError("--duration", "duration", f"needs > 0, got {args.duration}")
         for name in names:  # bad scenarios fail before any simulation
             make_scenario(name, kinds[0], True, args.duration)
-        args.out.mkdir(parents=True, exist_ok=True)
+        folder = StagedFolder(args.out, "baselines", args.overwrite)
     except (ConfigError, OSError) as e:
         print(f"baselines: error: {e}", file=sys.stderr)
         return 2
+    try:
+        _run_all(names, kinds, args.duration, folder.path)
+    except BaseException:
+        folder.abort()
+        raise
+    print(f"baselines written to {folder.commit()}", file=sys.stderr)
+    return 0
+
+
+def _run_all(names: list[str], kinds: list[str], duration: float | None, out: Path) -> None:
+    """Every controller with reshaping on and off on every scenario; tables and plots in
+    ``out``."""
     rows = []
     for name in names:
         for kind in kinds:
             for reshaping in (True, False):
-                row = run_one(name, kind, reshaping, args.duration)
+                row = run_one(name, kind, reshaping, duration)
                 rows.append(row)
                 print(f"{name:28s} {kind:16s} reshaping {'on ' if reshaping else 'off'} "
                       f"{row['status']:6s} " + (
                           f"max‖z1‖/k_d {row['barrier_margin']:.3f}, wall "
                           f"{row['wall_time']:.1f} s" if row["status"] != "failed"
                           else row["message"]), file=sys.stderr, flush=True)
-    note = ("Horizon: " + (f"{args.duration:g} s per run (--duration)." if args.duration
+    note = ("Horizon: " + (f"{duration:g} s per run (--duration)." if duration
                            else "each scenario's own duration."))
-    plot(rows, args.out / "figures")
-    _write_text(args.out / "baselines.json", json.dumps(
+    plot(rows, out / "figures")
+    _write_text(out / "baselines.json", json.dumps(
         dict(note=note, variants=VARIANTS, rows=rows), indent=1, allow_nan=False))
-    _write_text(args.out / "baselines.md", to_markdown(rows, note))
-    print(f"baselines written to {args.out}", file=sys.stderr)
-    return 0
+    _write_text(out / "baselines.md", to_markdown(rows, note))
 
 
 if __name__ == "__main__":

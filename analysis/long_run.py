@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import psutil
 
+from drake_exo.config_io import ConfigError
 from drake_exo.figures import plot_run
 from drake_exo.rendering import render_diagram
 from drake_exo.results import ResultsWriter, derived_signals, summarize
@@ -51,7 +52,9 @@ def log_bytes(signals: dict[str, np.ndarray], t_end: float) -> float:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="virtual_human")
-    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--out", required=True, help="results folder to write")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace --out if it is an earlier drake-exo output folder")
     parser.add_argument("--duration", type=float, default=300.0, help="simulated time [s]")
     parser.add_argument("--growth-from", type=float, default=30.0,
                         help="RSS growth is measured from this simulated time [s]")
@@ -67,7 +70,11 @@ def main(argv: list[str] | None = None) -> int:
     scenario.validate()
     process = psutil.Process()
     rss: list[tuple[float, float]] = []  # (simulated time [s], RSS [bytes])
-    writer = ResultsWriter(args.out)
+    try:
+        writer = ResultsWriter(args.out, overwrite=args.overwrite)
+    except (ConfigError, OSError) as e:
+        print(f"long_run: error: {e}", file=sys.stderr)
+        return 2
     start = time.perf_counter()
     try:
         result = simulate(scenario, progress=True, weights_log_period=args.weights_log_period,

@@ -99,17 +99,23 @@ def _simulate(args) -> int:
     return 0
 
 
+def _output_file(text: str, suffixes: tuple[str, ...], what: str) -> Path:
+    """The ``--out`` FILE of a command that writes one file: not empty, one of ``suffixes``
+    (which picks the format), not a folder. Raises ConfigError naming --out."""
+    names = " or ".join(f"FILE{suffix}" for suffix in suffixes)
+    out = Path(text)
+    if text.strip() == "" or out.suffix not in suffixes:
+        raise ConfigError(COMMAND_LINE, "--out", f"{text!r}: {what} is written as {names}")
+    if out.is_dir():
+        raise ConfigError(COMMAND_LINE, "--out", f"{out} is a folder; name a {names}")
+    return out
+
+
 def _diagram(args) -> int:
     from drake_exo.diagram import build_diagram
     from drake_exo.rendering import render_diagram
 
-    out = Path(args.out)
-    if args.out.strip() == "" or out.suffix not in (".svg", ".png"):
-        raise ConfigError(COMMAND_LINE, "--out", f"{args.out!r}: the diagram is written as "
-                          "FILE.svg or FILE.png (the suffix picks the format)")
-    if out.is_dir():
-        raise ConfigError(COMMAND_LINE, "--out", f"{out} is a folder; name a FILE.svg or "
-                          "FILE.png")
+    out = _output_file(args.out, (".svg", ".png"), "the diagram (the suffix picks the format)")
     scenario = load_scenario(args.scenario, args.overrides)
     path = render_diagram(build_diagram(scenario).diagram, out, args.depth)
     print(f"diagram written to {path}", file=sys.stderr)
@@ -125,7 +131,8 @@ def _verify(args) -> int:
 def _replay(args) -> int:
     from drake_exo.replay import replay_results
 
-    path = replay_results(args.results, args.out, force_scale=args.force_scale,
+    out = _output_file(args.out, (".html",), "the replay")
+    path = replay_results(args.results, out, force_scale=args.force_scale,
                           frame_rate=args.frame_rate)
     print(f"replay written to {path}", file=sys.stderr)
     return 0
@@ -187,7 +194,7 @@ def make_parser() -> argparse.ArgumentParser:
     rep = commands.add_parser(
         "replay", help="write a standalone HTML 3D replay (Meshcat) of a results folder")
     rep.add_argument("results", type=Path, help="a folder written by 'drake-exo simulate'")
-    rep.add_argument("--out", required=True, type=Path, help="the HTML file to write")
+    rep.add_argument("--out", required=True, help="the FILE.html to write")
     rep.add_argument("--force-scale", type=float, default=0.02,
                      help="length of the F_h arrow per newton [m/N] (default 0.02)")
     rep.add_argument("--frame-rate", type=float, default=50.0,

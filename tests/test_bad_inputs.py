@@ -118,6 +118,15 @@ CASES = [
     ("diagram-out-no-suffix", lambda b, r: ["diagram", "--out", "x"], 2, ["--out", ".png"]),
     ("diagram-out-folder", lambda b, r: ["diagram", "--out", "mine.svg"] if
      (b / "mine.svg").mkdir() is None else [], 2, ["--out", "is a folder"]),
+    ("replay-out-empty", lambda b, r: ["replay", str(_copy_run(r, b / "run")), "--out", ""],
+     2, ["--out", ".html"]),
+    ("replay-out-no-suffix", lambda b, r: ["replay", str(_copy_run(r, b / "run")), "--out",
+                                           "replay"], 2, ["--out", "FILE.html"]),
+    ("replay-out-folder", lambda b, r: ["replay", str(_copy_run(r, b / "run")), "--out",
+                                        "mine.html"] if (b / "mine.html").mkdir() is None
+     else [], 2, ["--out", "is a folder"]),
+    ("baselines-out-dot", lambda b, r: ("baselines", ["--out", ".", "--duration", "0.05"]),
+     2, ["--out", "current folder"]),
     # infinite, NaN, out-of-range numbers (defect 2), and the option that gave them (defect 5)
     ("duration-inf-yaml", lambda b, r: ["simulate", "--set", "duration=.inf", "--out", "n"],
      2, ["duration", "finite", "--set duration=.inf"]),
