@@ -10,7 +10,8 @@ Ports (sizes for the n = 2 joints shoulder, elbow):
 - inputs ``state`` (2n: measured [q; q̇]), ``reference`` (3n: the joint reference
   [q_r*; q̇_r*; q̈_r*]), ``tau_e`` (n: measured interaction torque Jᵀ F_h), and only
   with ``observer_error: oracle`` an input ``f_dis`` (n: the simulated disturbance);
-- outputs ``tau`` (n: the control (43)) and ``diagnostics`` (layout ``DIAGNOSTICS``).
+- outputs ``tau`` (n: the control (43)), ``diagnostics`` (layout ``DIAGNOSTICS``),
+  ``adaptive_state`` (the continuous state) and ``adaptive_state_derivative`` (its rate).
 
 Measurable signals only: q, q̇, τ_e, the reference and the controller's own τ. Two choices
 the paper leaves open:
@@ -416,6 +417,14 @@ class BLFAdaptiveController(LeafSystem):
                                      prerequisites_of_calc={self._cache.ticket()})
         #: The whole adaptive state (layout ``state_slices``), for logging and verification.
         self.DeclareStateOutputPort("adaptive_state", state_index)
+        #: Its time derivative as DoCalcTimeDerivatives computes it (same layout): the
+        #: logged rate the verification's independent re-derivation of (44)-(48) checks.
+        self.DeclareVectorOutputPort(
+            "adaptive_state_derivative", self.num_states,
+            lambda context, output: self._derivatives(
+                context, output.get_mutable_value()),
+            prerequisites_of_calc={self._cache.ticket(), *(
+                {self._f_dis.ticket()} if self.oracle else set())})
         self.DeclareInitializationUnrestrictedUpdateEvent(self._initialize)
 
     # -- computations ------------------------------------------------------------------------
@@ -470,11 +479,14 @@ class BLFAdaptiveController(LeafSystem):
             norms, v.f_hat, v.residual, v.qdd_f, v.alpha1])
 
     def DoCalcTimeDerivatives(self, context, derivatives) -> None:
+        self._derivatives(context, derivatives.get_mutable_vector().get_mutable_value())
+
+    def _derivatives(self, context, out: np.ndarray) -> None:
+        """The time derivative of the continuous state (44)-(48) and filters, into ``out``."""
         v = self._cache.Eval(context)
         sl, x, z2 = self.state_slices, v.x, v.z2
         (g_D, _), (g_C, _), (g_G, _), (g_d, _) = self._gain_list
         (sl_D, sh_D), (sl_C, sh_C), (sl_G, sh_G), (sl_d, sh_d) = self._blocks
-        out = derivatives.get_mutable_vector().get_mutable_value()
         nw = self._n_weights
         blocks = [
             (sl_D.start, sh_D, v.S_DG, g_D * np.multiply.outer(z2, v.alpha1dot).ravel()),

@@ -13,7 +13,8 @@ The top level mirrors the paper's block diagram:
   the LVI-PDNN (27)), impedance model (8), task-to-joint inverse kinematics.
 * ``inner_loop``: the inner-loop control — τ_e = Jᵀ F_measured, the BLF adaptive controller
   (43)-(48) and the actuators' torque saturation.
-* ``exoskeleton``: the continuous MultibodyPlant (1) with the handle force and −f_dis applied.
+* ``exoskeleton``: the continuous MultibodyPlant (1) with the handle force, −f_dis and the
+  mechanical stops at the joint limits (``exoskeleton.JointStops``) applied.
 * ``disturbance``: f_dis of (1).
 """
 
@@ -22,12 +23,23 @@ from collections.abc import Mapping
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
-from pydrake.systems.primitives import Gain, LogVectorOutput, Saturation, VectorLogSink
+from pydrake.systems.primitives import (
+    Adder,
+    Gain,
+    LogVectorOutput,
+    Saturation,
+    VectorLogSink,
+)
 
 from drake_exo.blf_adaptive_controller import BLFAdaptiveController
 from drake_exo.desired_trajectory import DesiredTrajectory
 from drake_exo.disturbance import DisturbanceSource
-from drake_exo.exoskeleton import HANDLE_BODY, AddExoskeletonPlant, ExoskeletonPlant
+from drake_exo.exoskeleton import (
+    HANDLE_BODY,
+    AddExoskeletonPlant,
+    ExoskeletonPlant,
+    JointStops,
+)
 from drake_exo.human_force import AddHumanForce
 from drake_exo.impedance_model import ImpedanceModel
 from drake_exo.interaction import HandleForce, InteractionTorque
@@ -69,9 +81,15 @@ def _build_exoskeleton(scenario: Scenario):
     handle = builder.AddNamedSystem(
         "handle_force", HandleForce(plant.GetBodyByName(HANDLE_BODY).index()))
     builder.Connect(handle.get_output_port(), plant.get_applied_spatial_force_input_port())
-    # (1) has f_dis on the left-hand side: the plant receives −f_dis as applied force.
+    # (1) has f_dis on the left-hand side: the plant receives −f_dis as applied force,
+    # plus the mechanical stops at the joint limits (which a continuous plant ignores).
     negate = builder.AddNamedSystem("minus_f_dis", Gain(-1.0, 2))
-    builder.Connect(negate.get_output_port(), plant.get_applied_generalized_force_input_port())
+    stops = builder.AddNamedSystem("joint_stops", JointStops(exo.geometry))
+    builder.Connect(plant.get_state_output_port(), stops.get_input_port())
+    applied = builder.AddNamedSystem("applied_generalized_force", Adder(2, 2))
+    builder.Connect(negate.get_output_port(), applied.get_input_port(0))
+    builder.Connect(stops.get_output_port(), applied.get_input_port(1))
+    builder.Connect(applied.get_output_port(), plant.get_applied_generalized_force_input_port())
     builder.ExportInput(plant.get_actuation_input_port(), "tau")
     builder.ExportInput(handle.get_input_port(), "F_h")
     builder.ExportInput(negate.get_input_port(), "f_dis")
@@ -147,6 +165,8 @@ def _build_inner_loop(scenario: Scenario, exo: ExoskeletonPlant, kinematics):
     builder.ExportOutput(interaction.get_output_port(), "tau_e")
     builder.ExportOutput(controller.GetOutputPort("diagnostics"), "diagnostics")
     builder.ExportOutput(controller.GetOutputPort("adaptive_state"), "adaptive_state")
+    builder.ExportOutput(controller.GetOutputPort("adaptive_state_derivative"),
+                         "adaptive_state_derivative")
     diagram = builder.Build()
     diagram.set_name("inner_loop")
     return diagram, controller
@@ -159,7 +179,9 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
     Exported outputs: ``state`` ([q; q̇]), ``F_h`` (true force), ``F_measured``, ``x_d``,
     ``xdot_d`` (reshaped), ``x_r`` (compliant), ``q_r``, ``qdot_r``, ``tau``, ``tau_command``,
     ``tau_e``, ``f_dis``, ``diagnostics``, ``adaptive_state`` (the controller's weights and
-    observer, layout ``controller.state_slices``), ``residual`` and ``gap`` (PDNN).
+    observer, layout ``controller.state_slices``), ``adaptive_state_derivative`` (its rate),
+    ``joint_reference`` ([q_r*; q̇_r*; q̈_r*], the controller's input), ``residual`` and
+    ``gap`` (PDNN).
 
     ``log_periods`` (exported output name → period [s]) adds a VectorLogSink for each of those
     outputs inside the diagram itself (``ExoDiagram.loggers``): simulating the diagram
@@ -199,13 +221,16 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
         "F_measured": human.GetOutputPort("F_measured"),
         "f_dis": disturbance.get_output_port(),
     }
-    for name in ("x_d", "xdot_d", "x_r", "xdot_r", "q_r", "qdot_r", "residual", "gap"):
+    for name in ("x_d", "xdot_d", "x_r", "xdot_r", "q_r", "qdot_r", "joint_reference",
+                 "residual", "gap"):
         exports[name] = outer.GetOutputPort(name)
-    for name in ("tau", "tau_command", "tau_e", "diagnostics", "adaptive_state"):
+    for name in ("tau", "tau_command", "tau_e", "diagnostics", "adaptive_state",
+                 "adaptive_state_derivative"):
         exports[name] = inner.GetOutputPort(name)
     for name, port in exports.items():
         builder.ExportOutput(port, name)
-    loggers = {name: LogVectorOutput(exports[name], builder, period)
+    # "<name>_adaptive" logs the output <name> a second time (at another period).
+    loggers = {name: LogVectorOutput(exports[name.removesuffix("_adaptive")], builder, period)
                for name, period in (log_periods or {}).items()}
     diagram = builder.Build()
     diagram.set_name("drake_exo")

@@ -3,6 +3,10 @@
 The model file (``models/exoskeleton.urdf``) holds the exoskeleton; the subject's upper arm,
 forearm and hand are welded to its links as extra rigid bodies, so M(q), C(q, q̇)q̇ and G(q)
 of (1) include the human-exoskeleton couple. Joint damping in the model file is M_v(q̇).
+
+A continuous MultibodyPlant ignores the model's joint position limits, which are the
+exoskeleton's mechanical stops: ``JointStops`` models them as a stiff one-sided
+spring-damper acting as generalized force (``stop_torque``), zero inside the range.
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import SpatialInertia, UnitInertia
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from drake_exo import MODELS_DIR
 from drake_exo.config_io import ConfigError
@@ -24,10 +28,14 @@ __all__ = [
     "HANDLE_BODY",
     "JOINTS",
     "LINKS",
+    "STOP_DAMPING",
+    "STOP_STIFFNESS",
     "AddExoskeletonPlant",
     "ArmGeometry",
     "ExoskeletonPlant",
+    "JointStops",
     "arm_geometry",
+    "stop_torque",
 ]
 
 #: Joint names in generalized-coordinate order (shoulder flexion, elbow flexion).
@@ -120,3 +128,47 @@ def AddExoskeletonPlant(builder: DiagramBuilder, subject: SubjectConfig,
         _add_segment(plant, model, segment)
     plant.Finalize()
     return ExoskeletonPlant(plant=plant, geometry=arm_geometry(plant), segments=segments)
+
+
+#: Stiffness k of the mechanical stops [N·m/rad]: the largest effort limit (60 N·m) pushes
+#: 0.012 rad past a stop, gravity on the elbow (≈ 3 N·m) 0.6 mrad. With λmin(M) ≈ 0.03 kg·m²
+#: the contact mode is ≈ √(k/λmin(M)) ≈ 450 rad/s: runge_kutta3 needs steps of a few ms
+#: only while a stop is touched (no force, so no stiffness, inside the range).
+STOP_STIFFNESS = 5000.0
+#: Hunt–Crossley damping c [s/rad] of the stops: τ = −k δ (1 + c δ̇) (δ the penetration),
+#: continuous at contact (no force jump) and dissipative on impact.
+STOP_DAMPING = 1.0
+
+
+def stop_torque(q: np.ndarray, qdot: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                k: float = STOP_STIFFNESS, c: float = STOP_DAMPING) -> np.ndarray:
+    """Generalized force of the mechanical stops [N·m]: for a penetration δ = q − q_upper > 0
+    (or q_lower − q > 0), τ = ∓max(0, k δ (1 + c δ̇)); exactly 0 inside [lower, upper]."""
+    out = np.zeros_like(np.asarray(q, dtype=float))
+    above, below = q - upper, lower - q
+    hi, lo = above > 0, below > 0
+    out[hi] = -np.maximum(0.0, k * above[hi] * (1.0 + c * qdot[hi]))
+    out[lo] = np.maximum(0.0, k * below[lo] * (1.0 - c * qdot[lo]))
+    return out
+
+
+class JointStops(LeafSystem):
+    """The mechanical stops (``stop_torque``) at the model's joint limits: input ``state``
+    [q; q̇], output ``generalized_force`` (n) [N·m], to be summed into the plant's applied
+    generalized force. Stateless."""
+
+    def __init__(self, geometry: ArmGeometry, stiffness: float = STOP_STIFFNESS,
+                 damping: float = STOP_DAMPING):
+        super().__init__()
+        n = len(JOINTS)
+        self._lower, self._upper = geometry.position_lower, geometry.position_upper
+        self._k, self._c = float(stiffness), float(damping)
+        self._state = self.DeclareVectorInputPort("state", 2 * n)
+        self.DeclareVectorOutputPort(
+            "generalized_force", n,
+            lambda context, out: out.SetFromVector(self.torque(self._state.Eval(context))),
+            prerequisites_of_calc={self._state.ticket()})
+
+    def torque(self, x: np.ndarray) -> np.ndarray:
+        n = len(JOINTS)
+        return stop_torque(x[:n], x[n:], self._lower, self._upper, self._k, self._c)

@@ -27,6 +27,7 @@ __all__ = [
     "blf_values",
     "block_norms",
     "fit_optimal_weights",
+    "fit_ridge",
     "kappa_terms",
     "v3_terms",
     "virtual_control",
@@ -113,6 +114,12 @@ def virtual_control(qdot_r: np.ndarray, z1: np.ndarray, k_d: float, K1: np.ndarr
     """α1 = q̇_r* − sin²((π/2)(1 − z1ᵀz1/k_d²)) K1 z1 (35)-(36) per sample [rad/s]."""
     s = np.minimum(np.sum(z1 * z1, axis=1) / k_d**2, 1.0)
     return qdot_r - (np.sin(0.5 * np.pi * (1.0 - s)) ** 2)[:, None] * K1 * z1
+
+
+def fit_ridge(A: np.ndarray, Y: np.ndarray, ridge: float = 1e-6) -> np.ndarray:
+    """Ridge least squares (AᵀA + ridge·mean diag(AᵀA) I) W = AᵀY, as the controller's prior
+    fit and ``fit_optimal_weights`` use."""
+    return _ridge(A, Y, ridge)
 
 
 def _ridge(A: np.ndarray, Y: np.ndarray, ridge: float) -> np.ndarray:

@@ -17,11 +17,21 @@ from pydrake.systems.framework import EventStatus
 from drake_exo.diagram import ExoDiagram, build_diagram
 from drake_exo.scenario import Scenario
 
-__all__ = ["LOGGED_PORTS", "RunResult", "simulate", "simulator_config"]
+__all__ = ["ADAPTIVE_INPUTS", "ADAPTIVE_PORTS", "LOGGED_PORTS", "RunResult", "simulate",
+           "simulator_config"]
 
 #: Exported ports of the Fig. 2 diagram that a run records.
 LOGGED_PORTS = ("state", "q_r", "qdot_r", "x_d", "x_r", "F_h", "F_measured", "tau",
-                "tau_command", "tau_e", "f_dis", "diagnostics", "residual", "gap")
+                "tau_command", "tau_e", "f_dis", "diagnostics", "residual", "gap",
+                "joint_reference")
+#: Logged every ``weights_log_period``, with the sample times ``t_adaptive``.
+ADAPTIVE_PORTS = ("adaptive_state", "adaptive_state_derivative")
+#: Also logged at the adaptive samples, as ``<name>_adaptive``: what the controller saw at
+#: the very instant its state and rate were logged. The two publish grids (k·0.01 s and
+#: k·0.05 s in floating point) differ by an ulp, and update events (sensor samples, latches)
+#: at the shared nominal time fall between them, so the 100 Hz samples are not that instant.
+ADAPTIVE_INPUTS = ("state", "joint_reference", "tau_e", "tau", "tau_command", "f_dis",
+                   "F_h", "diagnostics")
 
 
 @dataclasses.dataclass
@@ -82,10 +92,12 @@ def simulate(scenario: Scenario, *, integrator: str | None = None,
              duration: float | None = None) -> RunResult:
     """Builds Fig. 2 for ``scenario`` and simulates it to ``duration`` (default: the
     scenario's). Signals are logged every ``log_period``; the controller's 1542 adaptive
-    states every ``weights_log_period`` (as ``adaptive_state`` with times ``t_adaptive``).
+    states and their rates every ``weights_log_period`` (as ``adaptive_state`` and
+    ``adaptive_state_derivative`` with times ``t_adaptive``).
     Raises RuntimeError naming time and z1 if the barrier breaks."""
     periods = dict.fromkeys(LOGGED_PORTS, log_period)
-    periods["adaptive_state"] = weights_log_period
+    periods.update(dict.fromkeys(ADAPTIVE_PORTS, weights_log_period))
+    periods.update({f"{name}_adaptive": weights_log_period for name in ADAPTIVE_INPUTS})
     exo = build_diagram(scenario, periods)
     simulator = Simulator(exo.diagram)
     config = simulator_config(scenario, integrator, accuracy)
@@ -134,7 +146,7 @@ def simulate(scenario: Scenario, *, integrator: str | None = None,
     signals = {}
     for name, logger in exo.loggers.items():
         log = logger.FindLog(context)
-        if name == "adaptive_state":
+        if name in ADAPTIVE_PORTS or name.endswith("_adaptive"):
             signals["t_adaptive"] = log.sample_times().copy()
         else:
             signals.setdefault("t", log.sample_times().copy())

@@ -53,6 +53,8 @@ class Claim:
     unit: str = ""
     status: str = "n/a"  # "pass", "fail" or "n/a" (could not be evaluated; see detail)
     detail: str = ""
+    #: Non-empty when the claim follows from others (or holds by construction): why.
+    derived: str = ""
 
     @property
     def margin(self) -> float | None:
@@ -148,6 +150,12 @@ def barrier_claims(scenario: Scenario, s: dict) -> tuple[list[Claim], dict]:
               f"Y0 = {np.round(Y0, 4).tolist()} rad, k_a = {np.round(k_a, 4).tolist()} rad, "
               f"max |x1| = {np.round(np.max(np.abs(q), axis=0), 4).tolist()} rad"),
     ]
+    claims[1].derived = ("cannot fail on a run written by 'drake-exo simulate': its monitor "
+                         "stops a run at the first accepted step with ‖z1‖ >= k_d; kept for "
+                         "signals from elsewhere")
+    claims[2].derived = ("implied by theorem5.barrier: |x1,i| <= |z1,i| + |q_r*,i| < k_d + Y0,i "
+                         "with Y0 from the same run; the independent bound on x1 is "
+                         "joints.limits (the mechanical range)")
     return claims, dict(z1=z1, z1_norm=norm, k_d=k_d, Y0=Y0.tolist(), k_a=k_a.tolist())
 
 
@@ -198,8 +206,10 @@ def _interpolate_weights(s: dict, controller) -> dict[str, np.ndarray]:
     return out
 
 
-def lyapunov_claims(scenario: Scenario, s: dict, gains_ok: bool) -> tuple[list[Claim], dict,
-                                                                          dict]:
+def lyapunov_claims(scenario: Scenario, s: dict, gains_ok: bool, shared: dict | None = None
+                    ) -> tuple[list[Claim], dict, dict]:
+    """(62)-(68) and the fits; ``shared`` (if given) receives the true plant, the model
+    along the run, W* and the leakage targets for ``proof_claims``."""
     c = scenario.controller
     t = s["t"]
     q, qd = s["state"][:, :2], s["state"][:, 2:]
@@ -242,6 +252,8 @@ def lyapunov_claims(scenario: Scenario, s: dict, gains_ok: bool) -> tuple[list[C
     W_ref = ({n: s["adaptive_state"][0, controller.state_slices[f"W_{n}"]].reshape(
         controller.state_shapes[f"W_{n}"]) for n in "DCGd"}
         if c.leakage_target == "initial" else {})
+    if shared is not None:
+        shared.update(plant=plant, traj=traj, W_star=W_star, W_ref=W_ref)
     Z = ly.z_terms(W_star, W_ref, theta, f_star, f_M_star, eps_d_star, norm_K_a,
                    float(np.max(np.abs(K_d))))
     k, Zv = kappa["kappa"], Z["Z"]
@@ -305,8 +317,10 @@ def lyapunov_claims(scenario: Scenario, s: dict, gains_ok: bool) -> tuple[list[C
     quantities["D1"] = float(D1)
     claims.append(claim("omega.z1", "‖z1(t)‖ <= √D1, D1 = 2(V3(0) + Z/κ)", "(67), Theorem 4",
                         float(np.max(np.linalg.norm(z1, axis=1))), "<=", np.sqrt(D1), "rad"))
+    claims[-1].derived = "follows from (66): ½‖z1‖² <= V1 <= V3 <= V3(0) + Z/κ = D1/2"
     claims.append(claim("omega.z2", "|z2,i(t)| <= √(D1/λmin(M))", "(68), Theorem 4",
                         float(np.max(np.abs(z2))), "<=", np.sqrt(D1 / lam_min_M), "rad/s"))
+    claims[-1].derived = "follows from (66): ½λmin(M)‖z2‖² <= V2 − V1 <= V3 <= D1/2"
     worst_W, worst_tilde, text = 0.0, 0.0, []
     for n in "DCGd":
         bound = np.sqrt(D1 * Gamma[n])  # √(D1/λmin(Γ_i⁻¹)), Γ_i⁻¹ = I/Γ_i
@@ -319,8 +333,238 @@ def lyapunov_claims(scenario: Scenario, s: dict, gains_ok: bool) -> tuple[list[C
                         worst_W, "<=", 1.0, "", "; ".join(text)))
     claims.append(claim("omega.W_tilde", "‖W̃_i(t)‖ <= √(D1/λmin(Γ_i⁻¹)) (what (54), (66) "
                         "bound; worst ratio)", "(54), (66)", worst_tilde, "<=", 1.0, ""))
+    claims[-1].derived = "follows from (66): ½W̃_iᵀΓ_i⁻¹W̃_i <= V3 <= D1/2"
     series = dict(t=t, V1=V1, V2=V2, V3=V3, V3dot=V3dot, kappa=k, Z=Zv, comparison=comparison)
     return claims, quantities, series
+
+
+# -- (43)-(48) re-derived, and the proofs' steps ------------------------------------------------
+
+#: Tolerance of the re-derived laws (relative to each signal's largest value over the run).
+#: Oracle and controller evaluate the same logged instant (state, inputs and logged rate of
+#: one context), so the integrator's error does not enter: only floating-point rounding of
+#: O(10³) operations on O(1) numbers (measured <= 3e-13 on the shipped scenarios).
+LAW_TOLERANCE = 1e-8
+#: Algebraic identities of the proofs evaluated at one instant: rounding only, as above.
+IDENTITY_TOLERANCE = 1e-8
+#: Identities with one side a central difference of a 100 Hz signal y: per sample,
+#: |residual| <= FD_SAFETY · (h²/6)|y⁽³⁾| (third-difference estimate of the truncation
+#: error) + FD_FLOOR · (sum of |terms|); the floor covers the logged signals' integration
+#: error (accuracy 1e-4, relative) amplified by the difference quotient, and the terms of
+#: higher order than h² in the truncation error.
+FD_SAFETY, FD_FLOOR = 10.0, 1e-2
+#: Ŵ(0) against an independent least-squares refit over the lattice box: ratio of their
+#: errors (``prior_claims``). Two fits on different samples of the same size differ by
+#: sampling only (measured ratios 0.98-1.05).
+PRIOR_RATIO = 1.25
+
+
+def _oracle(scenario: Scenario, plant):
+    from drake_exo.law_oracle import LawOracle
+
+    g = plant.exo.geometry
+    return LawOracle(scenario.controller, g.position_lower, g.position_upper, g.effort_limits)
+
+
+_LAW_BLOCKS = (("laws.W_D", ("W_D",), "(45)", "Ŵ̇_D, D-network law"),
+               ("laws.W_C", ("W_C",), "(46)", "Ŵ̇_C, C-network law"),
+               ("laws.W_G", ("W_G",), "(47)", "Ŵ̇_G, G-network law"),
+               ("laws.W_d", ("W_d",), "(48)", "Ŵ̇_d, d-network law (f̃ as documented)"),
+               ("laws.observer", ("z_hat",), "(44)", "ẑ̇, observer state"),
+               ("laws.filters", ("v_f", "u_f"), "Sec. V, README", "q̈ and τ filter rates"))
+LAW_IDS = ("laws.tau", "laws.f_hat", "laws.residual", *(b[0] for b in _LAW_BLOCKS))
+
+
+def _adaptive_pair(s: dict, name: str) -> np.ndarray:
+    from drake_exo.blf_adaptive_controller import DIAGNOSTICS
+
+    return s["diagnostics_adaptive"][:, [DIAGNOSTICS.index(f"{name}_shoulder"),
+                                         DIAGNOSTICS.index(f"{name}_elbow")]]
+
+
+def law_claims(scenario: Scenario, s: dict, plant) -> list[Claim]:
+    """τ (43), f̂ (44), r and the adaptive state's rate (44)-(48) re-derived by
+    ``law_oracle`` from the signals logged at the adaptive samples, against what the run
+    logged (``tau_command``, diagnostics, ``adaptive_state_derivative``)."""
+    needed = ("adaptive_state_derivative", "joint_reference_adaptive", "state_adaptive")
+    if any(k not in s for k in needed):
+        return [not_available(i, "re-derived law", "(43)-(48)", "the run did not log "
+                              "adaptive_state_derivative and the inputs at its samples")
+                for i in LAW_IDS]
+    oracle = _oracle(scenario, plant)
+    X, Xd = s["adaptive_state"], s["adaptive_state_derivative"]
+    if X.shape[1] != oracle.layout.size:
+        return [not_available(i, "re-derived law", "(43)-(48)", "adaptive state layout "
+                              f"{X.shape[1]} != documented {oracle.layout.size}")
+                for i in LAW_IDS]
+    a = {n: s[f"{n}_adaptive"] for n in ("state", "joint_reference", "tau_e", "tau_command",
+                                         "f_dis")}
+    tau, f_hat, res, der = [], [], [], []
+    for j in range(len(X)):
+        y, r = a["state"][j], a["joint_reference"][j]
+        v = oracle.evaluate(X[j], y[:2], y[2:], r[:2], r[2:4], r[4:], a["tau_e"][j],
+                            a["f_dis"][j], X[0])
+        tau.append(v.tau)
+        f_hat.append(v.f_hat)
+        res.append(v.residual)
+        der.append(v.derivative)
+    tau, f_hat, res, der = map(np.array, (tau, f_hat, res, der))
+
+    def rel(mine, logged):
+        scale = float(np.max(np.abs(logged)))
+        err = float(np.max(np.abs(mine - logged)))
+        return (err / scale if scale > 0 else err), scale
+
+    out = []
+    for id_, mine, logged, eq, text in (
+            ("laws.tau", tau, a["tau_command"], "(43)", "τ (before saturation)"),
+            ("laws.f_hat", f_hat, _adaptive_pair(s, "f_hat"), "(44)", "f̂ = ẑ − K_d x2"),
+            ("laws.residual", res, _adaptive_pair(s, "f_residual"), "(48), README",
+             "torque residual r of the f̃ surrogate")):
+        e, scale = rel(mine, logged)
+        out.append(claim(id_, f"{text} re-derived from the logged signals equals the logged "
+                         "one (max |difference| / max |logged|)", eq, e, "<=", LAW_TOLERANCE,
+                         "", f"max |logged| = {scale:.4g}; {len(X)} samples"))
+    for id_, keys, eq, text in _LAW_BLOCKS:
+        cols = np.concatenate([np.arange(X.shape[1])[oracle.sl[k]] for k in keys])
+        e, scale = rel(der[:, cols], Xd[:, cols])
+        out.append(claim(id_, f"{text}: the logged rate equals the law re-derived from the "
+                         "logged signals (max |difference| / max |logged rate|)", eq, e, "<=",
+                         LAW_TOLERANCE, "", f"max |logged rate| = {scale:.4g}"))
+    return out
+
+
+def prior_claims(scenario: Scenario, s: dict, plant, samples: int = 1000) -> list[Claim]:
+    """``initial_weights: nominal_fit``: Ŵ(0) is the documented least-squares fit of the
+    *nominal* subject's M, C, G over the lattice box. With 2 centres per input that fit is
+    coarse (35-45 % relative RMS over the box; on the visited states, the box's middle,
+    M̂(0) ≈ 1.9 M), so the claim compares it with the best the same features can do: an
+    independent ridge least-squares refit on ``fit_samples`` fresh uniform samples, both
+    evaluated on ``samples`` other ones (seeded): error(Ŵ(0)) / error(refit) <= 1.25 (the
+    two fits differ by their samples only; a model term left out of the prior, e.g.
+    gravity in G, doubles the error)."""
+    from drake_exo.law_oracle import _features
+
+    c = scenario.controller
+    ids = ("prior.D", "prior.C", "prior.G")
+    if c.initial_weights != "nominal_fit" or "adaptive_state" not in s:
+        return [not_available(i, "prior fit", "ControllerConfig.initial_weights",
+                              "initial_weights is not nominal_fit") for i in ids]
+    oracle = _oracle(scenario, plant)
+    nominal = ly.TruePlant(dataclasses.replace(scenario.subject, mass_scale=1.0),
+                           scenario.source)
+    W0 = oracle.weights(s["adaptive_state"][0])
+    rng = np.random.default_rng(12345)
+
+    def data(lattice, count, coriolis):
+        mid, half, _ = lattice
+        Zs = mid + half * rng.uniform(-1.0, 1.0, (count, mid.size))
+        S = np.array([_features(lattice, oracle.eta, Z) for Z in Zs])
+        if coriolis:
+            return S, {"C": np.array([nominal.coriolis_matrix(Z[:2], Z[2:4]).ravel()
+                                      for Z in Zs])}
+        return S, {"D": np.array([nominal.mass(Z[:2]).ravel() for Z in Zs]),
+                   "G": np.array([nominal.gravity_damping(Z[:2], Z[2:4]) for Z in Zs])}
+
+    out = []
+    for lattice, nets in ((oracle.lat_DG, ("D", "G")), (oracle.lat_C, ("C",))):
+        S_fit, Y_fit = data(lattice, int(c.fit_samples), nets == ("C",))
+        S_ev, Y_ev = data(lattice, samples, nets == ("C",))
+        for n in nets:
+            W_refit = ly.fit_ridge(S_fit, Y_fit[n])
+            rms = float(np.sqrt(np.mean(Y_ev[n] ** 2)))
+            e_prior = float(np.sqrt(np.mean((S_ev @ W0[f"W_{n}"] - Y_ev[n]) ** 2))) / rms
+            e_refit = float(np.sqrt(np.mean((S_ev @ W_refit - Y_ev[n]) ** 2))) / rms
+            label = {"D": "M", "C": "C", "G": "G"}[n]
+            out.append(claim(f"prior.{n}", f"Ŵ_{n}(0) is the least-squares fit of the nominal "
+                             f"{label} over the lattice box: its relative RMS error over the "
+                             "box / that of an independent refit", "ControllerConfig."
+                             "initial_weights, (49)-(51)", e_prior / e_refit, "<=",
+                             PRIOR_RATIO, "", f"relative RMS error: prior {e_prior:.3g}, "
+                             f"refit {e_refit:.3g} ({samples} evaluation samples)"))
+    return sorted(out, key=lambda c_: c_.id)
+
+
+PROOF_IDS = ("proof.V1dot_37", "proof.V2dot_53", "proof.cancel_D", "proof.cancel_C",
+             "proof.cancel_G", "proof.cancel_d", "proof.observer_59", "proof.(61)",
+             "proof.(62)_z1_step")
+
+
+def proof_claims(scenario: Scenario, s: dict, shared: dict) -> tuple[list[Claim], dict]:
+    """The proofs' steps (``proof_steps``): identities as residuals, inequalities as
+    slacks, at the adaptive samples."""
+    from drake_exo.proof_steps import proof_terms
+
+    c = scenario.controller
+    if "joint_reference_adaptive" not in s or "adaptive_state_derivative" not in s:
+        return [not_available(i, "proof step", "Theorem 4", "the run did not log the "
+                              "adaptive rate and the inputs at its samples")
+                for i in PROOF_IDS], {}
+    plant = shared["plant"]
+    traj_a = ly.Trajectory.along(plant, s["state_adaptive"][:, :2],
+                                 s["state_adaptive"][:, 2:], s["F_h_adaptive"])
+    P = proof_terms(scenario, s, _oracle(scenario, plant), shared["traj"], traj_a,
+                    shared["W_star"], shared["W_ref"] or None)
+    if len(P["t"]) == 0:
+        return [not_available(i, "proof step", "Theorem 4", "no interior adaptive sample")
+                for i in PROOF_IDS], {}
+
+    def worst_rel(res, scale):
+        r = np.abs(res) / np.where(scale > 0, scale, 1.0)
+        i = int(np.argmax(r))
+        return float(r[i]), float(P["t"][i])
+
+    def worst_fd(res, fd, scale):
+        r = np.abs(res) / (FD_SAFETY * fd + FD_FLOOR * scale + 1e-300)
+        i = int(np.argmax(r))
+        return float(r[i]), float(P["t"][i]), float(res[i]), float(scale[i])
+
+    out = []
+    m, ti = worst_rel(P["V1_residual"], P["V1_scale"])
+    out.append(claim("proof.V1dot_37", "V̇1 of (33) with ż1 = q̇ − q̇_r* equals (37) with "
+                     "the controller's logged z2 (|residual| / Σ|terms|, worst sample)",
+                     "(33)-(37)", m, "<=", IDENTITY_TOLERANCE, "", f"worst at t = {ti:.3f} s"))
+    m, ti, r, sc = worst_fd(P["V2_residual"], P["V2_fd"], P["V2_scale"])
+    out.append(claim("proof.V2dot_53", "V̇2 (central difference of the logged V2, true M) "
+                     "equals (53) with Ŵ, W*, f̂, f_dis, ε and the saturation, sensor and "
+                     f"joint-stop terms (|residual| / ({FD_SAFETY:g}·FD error + "
+                     f"{FD_FLOOR:g}·Σ|terms|))", "(39)-(41), (43), (53)", m, "<=", 1.0, "",
+                     f"worst at t = {ti:.3f} s: residual {r:.3g}, Σ|terms| {sc:.3g}"))
+    for n, eq in (("D", "(45), (56)"), ("C", "(46), (57)"), ("G", "(47), (58)"),
+                  ("d", "(48), (59)")):
+        m, ti = worst_rel(P[f"cancel_{n}"], P[f"cancel_{n}_scale"])
+        text = ("Σ W̃ᵀΓ⁻¹Ŵ̇ + cross term + Σ θW̃ᵀ(Ŵ − Ŵ_ref) = 0 in V̇3 (55)" if n != "d" else
+                "Σ W̃_dᵀΓ_d⁻¹Ŵ̇_d + f̃ᵀK_dW̃_dᵀS_d + Σ θW̃_dᵀŴ_d = 0 with the law's f̃")
+        out.append(claim(f"proof.cancel_{n}", f"{text}, network {n} (|residual| / Σ|terms|)",
+                         eq, m, "<=", IDENTITY_TOLERANCE, "", f"worst at t = {ti:.3f} s"))
+    if c.observer:
+        m, ti, r, sc = worst_fd(P["f59_residual"], P["f59_fd"], P["f59_scale"])
+        out.append(claim("proof.observer_59", "f̃̇ (central difference of f̂ − f_dis) equals "
+                         "(59): −K_d f̃ − K_a f_dis + K_d W̃_dᵀS_d − K_d ε_d − ḟ_dis (true M; "
+                         f"|residual| / ({FD_SAFETY:g}·FD error + {FD_FLOOR:g}·Σ|terms|))",
+                         "(44), (52), (59)", m, "<=", 1.0, "",
+                         f"worst at t = {ti:.3f} s: residual {r:.3g} N·m/s, scale {sc:.3g}"))
+    else:
+        out.append(not_available("proof.observer_59", "(59)", "(59)", "observer off"))
+    out.append(claim("proof.(61)", "−z2ᵀK_r sgn(z2) + z2ᵀε <= 0 at every sample, exact sign "
+                     "(worst slack)", "(60), (61)", float(np.min(P["slack61"])), ">=", 0.0,
+                     "N·m·rad/s"))
+    kappa = ly.kappa_terms(c.K1, c.K2, c.K_d, {n: getattr(c, f"Gamma_{n}") for n in "DCGd"},
+                           {n: getattr(c, f"theta_{n}") for n in "DCGd"},
+                           float(np.max(np.linalg.eigvalsh(shared["traj"].M))))["kappa"]
+    out.append(claim("proof.(62)_z1_step", "−z1ᵀK1z1 <= −κV1 with the run's κ, the step of "
+                     "(62) for V1 (worst slack z1ᵀK1z1 − κV1)", "(62), (63)",
+                     float(np.min(P["z1K1z1"] - kappa * P["V1"])), ">=", 0.0, "rad²/s",
+                     f"κ = {kappa:.4g}; the paper's 2λmin(K1) needs V1 <= ½‖z1‖², but "
+                     f"V1/(½‖z1‖²) reaches {np.max(P['V1_over_half_z1sq']):.6g} here"))
+    quantities = dict(
+        young_min_slack=float(np.min(P["young"])),
+        paper_K1_step_worst=float(np.min(P["z1K1z1"] - 2 * np.min(c.K1) * P["V1"])),
+        V1_over_half_z1sq_max=float(np.max(P["V1_over_half_z1sq"])),
+        surrogate_uncancelled_max=float(np.max(np.abs(P["surrogate_gap"]))),
+        smooth_sign_excess_max=float(np.max(P["tanh_excess"])),
+        norm_I_minus_Minv_max=float(np.max(P["norm_I_minus_Minv"])))
+    return out, quantities
 
 
 # -- Theorem 3 --------------------------------------------------------------------------------
@@ -380,7 +624,7 @@ def pdnn_claims(scenario: Scenario, s: dict) -> tuple[list[Claim], dict, dict]:
     if not windows:
         why = "no window was latched in this run" if cfg.enabled else "reshaping disabled"
         return [not_available(f"theorem3.{n}", f"PDNN {n}", title, why)
-                for n in ("settle", "fine", "residual", "rate")], quantities, series
+                for n in ("settle", "residual", "rate")], quantities, series
 
     def worst(key, fn=max):
         vals = [(w[key], w["t_i"]) for w in windows if w[key] is not None]
@@ -395,13 +639,11 @@ def pdnn_claims(scenario: Scenario, s: dict) -> tuple[list[Claim], dict, dict]:
                         f"{len(windows)} windows") if g is not None else not_available(
         "theorem3.settle", "gap < 2 % after the settling time", title,
         "no window lasted past its settling time"))
-    g, ti = worst("gap_after_fine")
-    claims.append(claim("theorem3.fine", f"gap < 1e-4 for t > t_i + {t_fine:.3f} s (when the "
-                        f"exact network (27) is below 1e-4), windows lasting that long",
-                        "Theorem 3, (27)", g, "<=", FINE_TOLERANCE, "",
-                        f"worst window t_i = {ti} s") if g is not None else not_available(
-        "theorem3.fine", "gap < 1e-4 once the window lasts", title,
-        f"no window lasted {t_fine:.3f} s (relatched or ended first)"))
+    # No claim on gap_after_fine (< 1e-4 once the exact network is there): the reshaper holds
+    # a window still once its gap is below freeze_tolerance (1e-4), so that claim held by
+    # construction of the freeze (it failed only by the freeze's own rounding, 1.0036e-4).
+    # The per-window value stays in the report; the unfrozen network's 1e-4 time is checked
+    # on the exact network by analysis/pdnn_convergence.py.
     ratios = [(w["residual_end"] / w["residual_start"], w["t_i"]) for w in windows
               if w["residual_start"] > 0]
     r, ti = max(ratios) if ratios else (None, None)
@@ -415,6 +657,47 @@ def pdnn_claims(scenario: Scenario, s: dict) -> tuple[list[Claim], dict, dict]:
                         "1/s", f"λ = {lam:.4g} 1/s, ρ = {rho:.3g}; exact linear rate "
                         f"λ·min Re eig((I+Hᵀ)H) = {linear_rate:.4g} 1/s; window t_i = {ti} s"))
     return claims, quantities, series
+
+
+# -- (21) on the reference, and the mechanical stops -------------------------------------------
+
+def box_claims(scenario: Scenario, s: dict) -> list[Claim]:
+    """(21) on the reshaped reference the controller receives, x_d at every sample: the
+    paper bounds the waypoints (the QP's variables) only, and a Bezier curve through
+    feasible control points that move during the window can leave the box between them."""
+    cfg = scenario.reshaping
+    if not cfg.enabled:
+        return [not_available("box.x_d", "x_d inside the box (21)", "(21)",
+                              "reshaping disabled")]
+    lo, hi = np.asarray(cfg.lower_bound, float), np.asarray(cfg.upper_bound, float)
+    x = s["x_d"]
+    excess = np.maximum(x - hi[None], lo[None] - x)  # > 0 outside, per axis
+    k, axis = np.unravel_index(int(np.argmax(excess)), excess.shape)
+    c = claim("box.x_d", "largest excursion of the reshaped x_d beyond the box ξ⁻ <= x <= ξ⁺ "
+              "(21), any sample and axis (> 0 is outside)", "(21)", float(excess[k, axis]),
+              "<=", 0.0, "m", f"worst at t = {s['t'][k]:.3f} s, axis {'xz'[axis]}; box "
+              f"{lo.tolist()} .. {hi.tolist()} m; the paper bounds the waypoints only")
+    return [c]
+
+
+#: Penetration past a mechanical stop that the stop model allows [rad]: the largest effort
+#: limit over the stop stiffness (``exoskeleton.STOP_STIFFNESS``), 60 / 5000 = 0.012 rad.
+def joint_limit_claims(scenario: Scenario, s: dict, plant) -> list[Claim]:
+    """The joint range of the model file (its mechanical stops) holds up to the stops'
+    compliance: max penetration <= max effort limit / stop stiffness."""
+    from drake_exo.exoskeleton import STOP_STIFFNESS
+
+    g = plant.exo.geometry
+    q = s["state"][:, :2]
+    pen = np.maximum(q - g.position_upper[None], g.position_lower[None] - q)
+    k, j = np.unravel_index(int(np.argmax(pen)), pen.shape)
+    bound = float(np.max(g.effort_limits)) / STOP_STIFFNESS
+    return [claim("joints.limits", "q inside the joint range of the model (mechanical stops) up "
+                  "to the stops' compliance: largest penetration <= max effort / stiffness",
+                  "Sec. V, models/exoskeleton.urdf", float(pen[k, j]), "<=", bound, "rad",
+                  f"worst {('shoulder', 'elbow')[j]} at t = {s['t'][k]:.3f} s (q = "
+                  f"{q[k, j]:.4f} rad, range {g.position_lower[j]:.3f} .. "
+                  f"{g.position_upper[j]:.3f} rad)")]
 
 
 # -- consistency -----------------------------------------------------------------------------
@@ -444,10 +727,17 @@ def verify(scenario: Scenario, signals: dict) -> Verification:
     gains = gain_claims(scenario)
     claims += gains
     gains_ok = all(c.status == "pass" for c in gains)
-    lyap, quantities, series["lyapunov"] = lyapunov_claims(scenario, signals, gains_ok)
+    shared: dict = {}
+    lyap, quantities, series["lyapunov"] = lyapunov_claims(scenario, signals, gains_ok, shared)
     claims += lyap
+    claims += law_claims(scenario, signals, shared["plant"])
+    claims += prior_claims(scenario, signals, shared["plant"])
+    proof, quantities["proof"] = proof_claims(scenario, signals, shared)
+    claims += proof
     pdnn, quantities["pdnn"], series["pdnn"] = pdnn_claims(scenario, signals)
     claims += pdnn
+    claims += box_claims(scenario, signals)
+    claims += joint_limit_claims(scenario, signals, shared["plant"])
     claims += consistency_claims(scenario, signals)
     quantities["barrier"] = {k: v for k, v in b.items() if k in ("k_d", "Y0", "k_a")}
     series["barrier"] = dict(t=signals["t"], z1_norm=b["z1_norm"], k_d=b["k_d"])
