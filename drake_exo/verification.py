@@ -347,12 +347,6 @@ def lyapunov_claims(scenario: Scenario, s: dict, gains_ok: bool, shared: dict | 
 LAW_TOLERANCE = 1e-8
 #: Algebraic identities of the proofs evaluated at one instant: rounding only, as above.
 IDENTITY_TOLERANCE = 1e-8
-#: Identities with one side a central difference of a 100 Hz signal y: per sample,
-#: |residual| <= FD_SAFETY · (h²/6)|y⁽³⁾| (third-difference estimate of the truncation
-#: error) + FD_FLOOR · (sum of |terms|); the floor covers the logged signals' integration
-#: error (accuracy 1e-4, relative) amplified by the difference quotient, and the terms of
-#: higher order than h² in the truncation error.
-FD_SAFETY, FD_FLOOR = 10.0, 1e-2
 #: Ŵ(0) against an independent least-squares refit over the lattice box: ratio of their
 #: errors (``prior_claims``). Two fits on different samples of the same size differ by
 #: sampling only (measured ratios 0.98-1.05).
@@ -503,8 +497,10 @@ def proof_claims(scenario: Scenario, s: dict, shared: dict) -> tuple[list[Claim]
     plant = shared["plant"]
     traj_a = ly.Trajectory.along(plant, s["state_adaptive"][:, :2],
                                  s["state_adaptive"][:, 2:], s["F_h_adaptive"])
-    P = proof_terms(scenario, s, _oracle(scenario, plant), shared["traj"], traj_a,
-                    shared["W_star"], shared["W_ref"] or None)
+    from drake_exo.exoskeleton import JointStops
+
+    P = proof_terms(scenario, s, _oracle(scenario, plant), traj_a, shared["W_star"],
+                    shared["W_ref"] or None, JointStops(plant.exo.geometry).torque)
     if len(P["t"]) == 0:
         return [not_available(i, "proof step", "Theorem 4", "no interior adaptive sample")
                 for i in PROOF_IDS], {}
@@ -514,22 +510,17 @@ def proof_claims(scenario: Scenario, s: dict, shared: dict) -> tuple[list[Claim]
         i = int(np.argmax(r))
         return float(r[i]), float(P["t"][i])
 
-    def worst_fd(res, fd, scale):
-        r = np.abs(res) / (FD_SAFETY * fd + FD_FLOOR * scale + 1e-300)
-        i = int(np.argmax(r))
-        return float(r[i]), float(P["t"][i]), float(res[i]), float(scale[i])
 
     out = []
     m, ti = worst_rel(P["V1_residual"], P["V1_scale"])
     out.append(claim("proof.V1dot_37", "V̇1 of (33) with ż1 = q̇ − q̇_r* equals (37) with "
                      "the controller's logged z2 (|residual| / Σ|terms|, worst sample)",
                      "(33)-(37)", m, "<=", IDENTITY_TOLERANCE, "", f"worst at t = {ti:.3f} s"))
-    m, ti, r, sc = worst_fd(P["V2_residual"], P["V2_fd"], P["V2_scale"])
-    out.append(claim("proof.V2dot_53", "V̇2 (central difference of the logged V2, true M) "
+    m, ti = worst_rel(P["V2_residual"], P["V2_scale"])
+    out.append(claim("proof.V2dot_53", "V̇2 of (39) with ż2 of (40) (true plant, applied τ_a) "
                      "equals (53) with Ŵ, W*, f̂, f_dis, ε and the saturation, sensor and "
-                     f"joint-stop terms (|residual| / ({FD_SAFETY:g}·FD error + "
-                     f"{FD_FLOOR:g}·Σ|terms|))", "(39)-(41), (43), (53)", m, "<=", 1.0, "",
-                     f"worst at t = {ti:.3f} s: residual {r:.3g}, Σ|terms| {sc:.3g}"))
+                     "stop terms (|residual| / Σ|terms|)", "(39)-(41), (43), (53)", m, "<=",
+                     IDENTITY_TOLERANCE, "", f"worst at t = {ti:.3f} s"))
     for n, eq in (("D", "(45), (56)"), ("C", "(46), (57)"), ("G", "(47), (58)"),
                   ("d", "(48), (59)")):
         m, ti = worst_rel(P[f"cancel_{n}"], P[f"cancel_{n}_scale"])
@@ -538,17 +529,17 @@ def proof_claims(scenario: Scenario, s: dict, shared: dict) -> tuple[list[Claim]
         out.append(claim(f"proof.cancel_{n}", f"{text}, network {n} (|residual| / Σ|terms|)",
                          eq, m, "<=", IDENTITY_TOLERANCE, "", f"worst at t = {ti:.3f} s"))
     if c.observer:
-        m, ti, r, sc = worst_fd(P["f59_residual"], P["f59_fd"], P["f59_scale"])
-        out.append(claim("proof.observer_59", "f̃̇ (central difference of f̂ − f_dis) equals "
+        m, ti = worst_rel(P["f59_residual"], P["f59_scale"])
+        out.append(claim("proof.observer_59", "f̃̇ = ẑ̇ (logged rate) − K_d ẋ2 − ḟ_dis equals "
                          "(59): −K_d f̃ − K_a f_dis + K_d W̃_dᵀS_d − K_d ε_d − ḟ_dis (true M; "
-                         f"|residual| / ({FD_SAFETY:g}·FD error + {FD_FLOOR:g}·Σ|terms|))",
-                         "(44), (52), (59)", m, "<=", 1.0, "",
-                         f"worst at t = {ti:.3f} s: residual {r:.3g} N·m/s, scale {sc:.3g}"))
+                         "max |residual| / Σ max|terms|)", "(44), (52), (59)", m, "<=",
+                         IDENTITY_TOLERANCE, "", f"worst at t = {ti:.3f} s"))
     else:
         out.append(not_available("proof.observer_59", "(59)", "(59)", "observer off"))
     out.append(claim("proof.(61)", "−z2ᵀK_r sgn(z2) + z2ᵀε <= 0 at every sample, exact sign "
-                     "(worst slack)", "(60), (61)", float(np.min(P["slack61"])), ">=", 0.0,
-                     "N·m·rad/s"))
+                     "(worst slack relative to z2ᵀK_r sgn(z2))", "(60), (61)",
+                     float(np.min(P["slack61"])), ">=", 0.0, ""))
+    out[-1].derived = "implied by (61).Kr (K_r,i >= |ε_i| at every sample)"
     kappa = ly.kappa_terms(c.K1, c.K2, c.K_d, {n: getattr(c, f"Gamma_{n}") for n in "DCGd"},
                            {n: getattr(c, f"theta_{n}") for n in "DCGd"},
                            float(np.max(np.linalg.eigvalsh(shared["traj"].M))))["kappa"]
