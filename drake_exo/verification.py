@@ -650,6 +650,70 @@ def pdnn_claims(scenario: Scenario, s: dict) -> tuple[list[Claim], dict, dict]:
     return claims, quantities, series
 
 
+#: The reshaper integrates (27) with the run's error-controlled integrator (runge_kutta3 at
+#: accuracy 1e-4 on v × 100, i.e. centimetres): the deformation it produces is that of the
+#: exact network to ~1e-4 of its size (measured 7e-6 on subject1, 20 s); the
+#: freeze at gap 1e-4 adds at most 1e-4. A defect in the QP, the network or the curve
+#: changes the deformation by O(1) of its size.
+WINDOW_TOLERANCE = 1e-3
+
+
+def reshape_claims(scenario: Scenario, s: dict) -> list[Claim]:
+    """Every window latched from the undeformed x_d* (the first of a push, no earlier window
+    active): the logged x_d against ``reshape_oracle.ExactWindow``, the paper's QP and PDNN
+    re-derived independently, from the latch until the next latch or the window's end, when
+    no bound of (21) is active on the way (otherwise n/a for that window)."""
+    from drake_exo.desired_trajectory import DesiredTrajectory
+    from drake_exo.reshape_oracle import ExactWindow
+    from drake_exo.results import latch_times
+
+    cfg = scenario.reshaping
+    if not cfg.enabled:
+        return [not_available("reshape.window", "reshaped x_d = exact window", "(9)-(27)",
+                              "reshaping disabled")]
+    t, x_d = s["t"], s["x_d"]
+    desired = DesiredTrajectory(scenario.desired_trajectory)
+    lo, hi = np.asarray(cfg.lower_bound, float), np.asarray(cfg.upper_bound, float)
+    starts = latch_times(t, s["gap"][:, 0])
+    worst, checked, skipped = (0.0, None), 0, 0
+    for j, t_i in enumerate(starts):
+        if j > 0 and t_i - starts[j - 1] < cfg.window - 1e-9:
+            continue  # latched on top of an earlier window
+        k = int(np.argmin(np.abs(t - t_i)))
+        if np.max(np.abs(x_d[k] - desired(t_i)[0])) > 1e-9:
+            continue  # an earlier deformation is still in the reference
+        w = ExactWindow(t_i, s["F_measured"][k], cfg.alpha, cfg.num_waypoints, cfg.delta,
+                        cfg.settling_time)
+        t_end = min(starts[j + 1] if j + 1 < len(starts) else np.inf, t_i + cfg.window)
+        sel = np.flatnonzero((t > t_i + 1e-9) & (t <= t_end + 1e-9))
+        waypoints = np.array([desired(t_i + m * cfg.delta)[0]
+                              for m in range(cfg.num_waypoints)]).T          # (2, N)
+        size = float(np.max(np.abs(w.deformation_star)))
+        if len(sel) == 0 or size == 0.0:
+            continue
+        active = any(np.any(waypoints + w.deformation(t[i]) < lo[:, None] - 1e-12)
+                     or np.any(waypoints + w.deformation(t[i]) > hi[:, None] + 1e-12)
+                     for i in sel)
+        if active:
+            skipped += 1
+            continue
+        err = max(float(np.max(np.abs(x_d[i] - desired(t[i])[0] - w.curve(t[i]))))
+                  for i in sel) / size
+        checked += 1
+        if err >= worst[0]:
+            worst = (err, float(t_i))
+    if not checked:
+        return [not_available("reshape.window", "reshaped x_d = exact window", "(9)-(27)",
+                              f"no window latched from x_d* without an active bound "
+                              f"({skipped} with one)")]
+    return [claim("reshape.window", "reshaped x_d − x_d* equals the Bezier deformation of the "
+                  "exact PDNN (27) for the QP (19)-(20), re-derived independently (max "
+                  "|difference| / max|Φ*|, worst window latched from x_d*)",
+                  "(9)-(20), (27), Sec. IV Bezier", worst[0], "<=", WINDOW_TOLERANCE, "",
+                  f"worst window t_i = {worst[1]:.2f} s; {checked} windows checked, "
+                  f"{skipped} skipped (a bound of (21) active)")]
+
+
 # -- (21) on the reference, and the mechanical stops -------------------------------------------
 
 def box_claims(scenario: Scenario, s: dict) -> list[Claim]:
@@ -727,6 +791,7 @@ def verify(scenario: Scenario, signals: dict) -> Verification:
     claims += proof
     pdnn, quantities["pdnn"], series["pdnn"] = pdnn_claims(scenario, signals)
     claims += pdnn
+    claims += reshape_claims(scenario, signals)
     claims += box_claims(scenario, signals)
     claims += joint_limit_claims(scenario, signals, shared["plant"])
     claims += consistency_claims(scenario, signals)
