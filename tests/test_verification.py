@@ -69,7 +69,8 @@ def test_correct_run_passes(good_verification, good_run):
                 "omega.z1", "omega.W", "theorem3.settle", "theorem3.residual",
                 "theorem3.rate"):
         assert claims[cid]["status"] == "pass", claims[cid]
-    assert claims["theorem3.fine"]["status"] == "n/a"  # the window is cut at 1 s
+    # The 1e-4 gap holds by construction of the reshaper's freeze: no claim (README).
+    assert "theorem3.fine" not in claims
     for name in ("verification.md", "barrier.png", "lyapunov.png", "pdnn.png"):
         assert (good_run / "verification" / name).is_file()
 
@@ -162,13 +163,142 @@ def test_theorem3_claims_on_the_exact_network():
     from drake_exo.verification import pdnn_claims
 
     scenario, s = _exact_pdnn_signals()
-    claims = {c.id: c for c in pdnn_claims(scenario, s)[0]}
+    claims, quantities, _ = pdnn_claims(scenario, s)
+    claims = {c.id: c for c in claims}
     assert all(c.status == "pass" for c in claims.values()), claims
-    assert claims["theorem3.fine"].measured < 1e-4
+    # The unfrozen exact network is below 1e-4 once the 1e-4 time has passed (reported).
+    assert quantities["windows"][0]["gap_after_fine"] < 1e-4
     # The measured rate is the exact linear rate of (27), far above the guarantee λρ.
     assert claims["theorem3.rate"].measured > 100 * claims["theorem3.rate"].bound
     # A 1e-3 floor (what accuracy 1e-4 gives) breaks the 1e-4 and residual claims.
     scenario, s = _exact_pdnn_signals(floor=1e-3)
-    claims = {c.id: c for c in pdnn_claims(scenario, s)[0]}
-    assert claims["theorem3.fine"].status == "fail"
+    claims, quantities, _ = pdnn_claims(scenario, s)
+    claims = {c.id: c for c in claims}
+    assert quantities["windows"][0]["gap_after_fine"] > 1e-4
     assert claims["theorem3.settle"].status == "pass"
+
+
+# -- re-derived laws, proof steps, prior, reshaping window, box, joint limits -----------------
+# Each new claim passes on the correct run (test_correct_run_passes) and is made to fail
+# here by tampering with the signal or the scenario it checks.
+
+def _signals(good_run):
+    scenario, s = load_results(good_run)
+    return scenario, {k: v.copy() for k, v in s.items()}
+
+
+def _by_id(claims):
+    return {c.id: c for c in claims}
+
+
+def test_new_claims_pass_on_the_correct_run(good_verification):
+    _, report = good_verification
+    claims = _claims(report)
+    for cid in ("laws.tau", "laws.f_hat", "laws.residual", "laws.W_D", "laws.W_C",
+                "laws.W_G", "laws.W_d", "laws.observer", "laws.filters", "prior.D",
+                "prior.C", "prior.G", "proof.V1dot_37", "proof.V2dot_53", "proof.cancel_D",
+                "proof.cancel_C", "proof.cancel_G", "proof.cancel_d", "proof.observer_59",
+                "proof.(61)", "proof.(62)_z1_step", "reshape.window", "box.x_d",
+                "joints.limits"):
+        assert claims[cid]["status"] == "pass", claims[cid]
+    # The identities hold to rounding: a defect moves them by orders of magnitude more.
+    for cid in ("laws.tau", "laws.W_D", "proof.V2dot_53", "proof.cancel_D"):
+        assert claims[cid]["measured"] < 1e-10, claims[cid]
+    assert claims["theorem5.output_constraint"]["derived"]
+    assert claims["omega.z1"]["derived"] and claims["omega.z2"]["derived"]
+
+
+def test_tampered_rates_and_signals_break_the_laws_and_identities(good_run):
+    """One tampered block per law: the logged rate of each weight block, of the observer and
+    of the filters, τ, f̂ and r."""
+    from drake_exo.verification import law_claims, lyapunov_claims, proof_claims
+
+    scenario, s = _signals(good_run)
+    plant = ly.TruePlant(scenario.subject)
+    from drake_exo.law_oracle import LawOracle
+
+    g = plant.exo.geometry
+    sl = LawOracle(scenario.controller, g.position_lower, g.position_upper,
+                   g.effort_limits).sl
+    Xd = s["adaptive_state_derivative"]
+    Xd[:, sl["W_D"]] *= -1.0          # (45) with the gradient's sign flipped (and the leak)
+    Xd[:, sl["W_C"]] *= 1.5
+    Xd[:, sl["W_G"]] *= -1.0
+    Xd[:, sl["W_d"]] *= 0.5
+    Xd[:, sl["z_hat"]] += 0.1
+    Xd[:, sl["u_f"]] *= 2.0
+    s["tau_command_adaptive"][:, 0] += 0.05
+    from drake_exo.blf_adaptive_controller import DIAGNOSTICS
+
+    for name in ("f_hat_shoulder", "f_residual_elbow", "z2_shoulder"):
+        s["diagnostics_adaptive"][:, DIAGNOSTICS.index(name)] += 0.01
+    claims = _by_id(law_claims(scenario, s, plant))
+    for cid in ("laws.tau", "laws.f_hat", "laws.residual", "laws.W_D", "laws.W_C",
+                "laws.W_G", "laws.W_d", "laws.observer", "laws.filters"):
+        assert claims[cid].status == "fail", claims[cid]
+    shared = {}
+    lyapunov_claims(scenario, s, True, shared)
+    proof = _by_id(proof_claims(scenario, s, shared)[0])
+    for cid in ("proof.V1dot_37", "proof.V2dot_53", "proof.cancel_D", "proof.cancel_C",
+                "proof.cancel_G", "proof.cancel_d", "proof.observer_59"):
+        assert proof[cid].status == "fail", proof[cid]
+
+
+def test_proof_inequalities_fail_when_their_premises_do(good_run):
+    """(61) with K_r far below the NN error; the V1 step of (62) once κ = 2λmin(K1) (the
+    paper's constant, which needs V1 <= ½‖z1‖² while this BLF has V1 >= ½‖z1‖²)."""
+    from drake_exo.verification import lyapunov_claims, proof_claims
+
+    scenario, s = _signals(good_run)
+    c = scenario.controller
+    c.Kr = [1e-6, 1e-6]
+    shared = {}
+    lyapunov_claims(scenario, s, True, shared)
+    assert _by_id(proof_claims(scenario, s, shared)[0])["proof.(61)"].status == "fail"
+    scenario, s = _signals(good_run)
+    c = scenario.controller
+    c.K2, c.K_d = [1e4, 1e4], [1e4, 1e4]
+    for n in "DCGd":
+        setattr(c, f"Gamma_{n}", [1e3, 1e3])
+        setattr(c, f"theta_{n}", [1e3, 1e3])
+    shared = {}
+    lyapunov_claims(scenario, s, True, shared)
+    step = _by_id(proof_claims(scenario, s, shared)[0])["proof.(62)_z1_step"]
+    assert step.status == "fail" and step.measured < 0, step
+
+
+def test_prior_claims_fail_on_a_wrong_prior(good_run):
+    from drake_exo.law_oracle import LawOracle
+    from drake_exo.verification import prior_claims
+
+    scenario, s = _signals(good_run)
+    plant = ly.TruePlant(scenario.subject)
+    g = plant.exo.geometry
+    sl = LawOracle(scenario.controller, g.position_lower, g.position_upper,
+                   g.effort_limits).sl
+    X = s["adaptive_state"]
+    X[0, sl["W_D"]] *= 2.0
+    X[0, sl["W_C"]] *= 3.0
+    X[0, sl["W_G"]] = 0.0  # no gravity in the prior
+    claims = _by_id(prior_claims(scenario, s, plant, samples=300))
+    for cid in ("prior.D", "prior.C", "prior.G"):
+        assert claims[cid].status == "fail", claims[cid]
+
+
+def test_reshape_box_and_joint_claims_fail_on_tampered_signals(good_run):
+    from drake_exo.verification import box_claims, joint_limit_claims, reshape_claims
+
+    scenario, s = _signals(good_run)
+    assert reshape_claims(scenario, s)[0].status == "pass"
+    window = (s["t"] > 0.5) & (s["t"] < 0.6)
+    s["x_d"][window, 1] += 1e-3  # 1 mm off the exact window
+    assert reshape_claims(scenario, s)[0].status == "fail"
+    scenario.reshaping.upper_bound = [float(np.max(s["x_d"][:, 0])) - 1e-4, -0.1]
+    box = box_claims(scenario, s)[0]
+    assert box.status == "fail" and box.measured == pytest.approx(1e-4, rel=1e-6)
+    plant = ly.TruePlant(scenario.subject)
+    lower = plant.exo.geometry.position_lower[1]
+    assert joint_limit_claims(scenario, s, plant)[0].status == "pass"
+    s["state"][10, 1] = lower - 0.02  # 0.02 rad past the elbow's stop (> 0.012 allowed)
+    c = joint_limit_claims(scenario, s, plant)[0]
+    assert c.status == "fail" and c.measured == pytest.approx(0.02)

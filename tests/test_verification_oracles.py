@@ -1,0 +1,129 @@
+"""The verification's independent oracles against the code they check, the mechanical stops,
+and a fast subset of the mutation study (analysis/mutation_study.py runs all defects)."""
+
+import numpy as np
+import pytest
+from pydrake.systems.framework import DiagramBuilder
+
+from drake_exo import reshape_oracle as ro
+from drake_exo import reshaping_qp as rq
+from drake_exo.blf_adaptive_controller import BLFAdaptiveController
+from drake_exo.exoskeleton import STOP_STIFFNESS, AddExoskeletonPlant, stop_torque
+from drake_exo.law_oracle import LawOracle, _features
+from drake_exo.scenario import load_scenario
+
+
+@pytest.fixture(scope="module")
+def controller():
+    scenario = load_scenario("subject1")
+    exo = AddExoskeletonPlant(DiagramBuilder(), scenario.subject)
+    return scenario, exo, BLFAdaptiveController(scenario.controller, exo)
+
+
+def test_oracle_rebuilds_the_documented_lattices_and_layout(controller):
+    """The lattice geometry and state layout the oracle rebuilds from the documentation
+    are the controller's (RBFLattice and state_slices are not used by the oracle)."""
+    scenario, exo, ctl = controller
+    g = exo.geometry
+    o = LawOracle(scenario.controller, g.position_lower, g.position_upper, g.effort_limits)
+    assert {k: (s.start, s.stop) for k, s in o.sl.items()} == {
+        k: (s.start, s.stop) for k, s in ctl.state_slices.items()}
+    rng = np.random.default_rng(3)
+    for lattice, mine in ((ctl.lattice_DG, o.lat_DG), (ctl.lattice_C, o.lat_C),
+                          (ctl.lattice_d, o.lat_d)):
+        for _ in range(5):
+            Z = lattice.lower + (lattice.upper - lattice.lower) * rng.random(lattice.dim)
+            np.testing.assert_allclose(_features(mine, o.eta, Z), lattice.features(Z),
+                                       rtol=1e-12, atol=1e-300)
+
+
+def test_derivative_port_is_the_integrators_derivative(controller):
+    """adaptive_state_derivative equals CalcTimeDerivatives on the same context."""
+    _, _, ctl = controller
+    context = ctl.CreateDefaultContext()
+    rng = np.random.default_rng(0)
+    x = ctl.initial_state + 0.01 * rng.standard_normal(ctl.num_states)
+    context.SetContinuousState(x)
+    ctl.GetInputPort("state").FixValue(context, [0.3, 1.2, 0.2, -0.1])
+    ctl.GetInputPort("reference").FixValue(context, [0.31, 1.19, 0.1, 0.0, 0.5, -0.2])
+    ctl.GetInputPort("tau_e").FixValue(context, [0.4, -0.2])
+    port = ctl.GetOutputPort("adaptive_state_derivative").Eval(context)
+    derivatives = ctl.AllocateTimeDerivatives()
+    ctl.CalcTimeDerivatives(context, derivatives)
+    np.testing.assert_array_equal(port, derivatives.CopyToVector())
+    assert np.any(port != 0)
+
+
+def test_reshape_oracle_matches_the_documented_scaling_and_closed_form():
+    """β, τ₂ of the reshaping_qp docstring (0.0304, 2847 for N = 11), re-derived here, and
+    Φ* against the independent closed form null_space_optimum."""
+    assert ro.optimal_beta(11) == pytest.approx(0.0304, rel=2e-3)
+    assert ro.settling_lambda_t(11) == pytest.approx(2847.0, rel=1e-3)
+    w = ro.ExactWindow(0.0, np.array([10.0, -4.0]), 1.5e-4, 11, 0.1, 0.4)
+    for axis, f in enumerate((10.0, -4.0)):
+        phi = rq.null_space_optimum(np.zeros(11), f, 1.5e-4)
+        np.testing.assert_allclose(w.deformation_star[axis], phi, rtol=1e-8, atol=1e-15)
+    # From the warm start v = 0 the network starts at no deformation and settles by T_s.
+    assert np.all(w.deformation(0.0) == pytest.approx(0.0, abs=1e-15))
+    err = np.linalg.norm(w.deformation(0.4) - w.deformation_star) / np.linalg.norm(
+        w.deformation_star)
+    assert err < 0.02
+    np.testing.assert_allclose(w.curve(0.0), 0.0, atol=1e-15)
+    np.testing.assert_allclose(w.curve(1.0), 0.0, atol=1e-15)
+
+
+def test_stop_torque_is_one_sided_and_continuous():
+    lower, upper = np.array([-0.8, 0.05]), np.array([2.6, 2.4])
+    rng = np.random.default_rng(1)
+    for _ in range(50):  # inside the range: exactly zero
+        q = lower + (upper - lower) * rng.random(2)
+        assert np.all(stop_torque(q, rng.standard_normal(2), lower, upper) == 0.0)
+    # Continuous at contact (no jump with the approach speed), restoring beyond it.
+    eps = 1e-9
+    tau = stop_torque(np.array([0.0, lower[1] - eps]), np.array([0.0, -3.0]), lower, upper)
+    assert 0 < tau[1] < 1e-4
+    tau = stop_torque(np.array([upper[0] + 0.01, 1.0]), np.zeros(2), lower, upper)
+    assert tau[0] == pytest.approx(-STOP_STIFFNESS * 0.01) and tau[1] == 0.0
+    # Never pulls toward the stop (separating fast): the force is clipped at zero.
+    tau = stop_torque(np.array([0.0, lower[1] - 0.001]), np.array([0.0, 5.0]), lower, upper)
+    assert tau[1] == 0.0
+
+
+def test_mechanical_stop_holds_the_elbow_in_free_motion():
+    """No torque, arm released with the elbow near its lower stop (0.05 rad): gravity and
+    the fall push it past the limit in a continuous plant (−0.106 rad before the stops);
+    with the stops it stays within the stops' compliance."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.primitives import LogVectorOutput
+
+    from drake_exo.diagram import _build_exoskeleton
+
+    scenario = load_scenario("subject1")
+    builder = DiagramBuilder()
+    exo_diagram, exo = _build_exoskeleton(scenario)
+    sys_ = builder.AddSystem(exo_diagram)
+    log = LogVectorOutput(sys_.GetOutputPort("state"), builder, 0.002)
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    sub = sys_.GetMyContextFromRoot(context)
+    for name in ("tau", "F_h", "f_dis"):
+        sys_.GetInputPort(name).FixValue(sub, np.zeros(2))
+    exo.plant.SetPositions(exo.plant.GetMyMutableContextFromRoot(context), [1.2, 0.4])
+    sim = Simulator(diagram, context)
+    sim.AdvanceTo(1.5)
+    q = log.FindLog(context).data()[:2]
+    lower = exo.geometry.position_lower[1]
+    assert np.min(q[1]) < lower + 0.01  # it reached the stop
+    assert np.min(q[1]) > lower - np.max(exo.geometry.effort_limits) / STOP_STIFFNESS
+
+
+def test_mutation_subset_is_flagged_and_the_correct_code_is_not(tmp_path):
+    """Three defects and the correct code, 0.3 s each with reshaping off."""
+    from drake_exo.mutations import run_defect
+
+    none = run_defect(None, "subject1", 0.3, tmp_path / "none")
+    assert none["failed"] == [], none["failed"]
+    expect = {"flip_45": "laws.W_D", "drop_43_csc": "laws.tau", "swap_K1_K2": "proof.V1dot_37"}
+    for name, cid in expect.items():
+        record = run_defect(name, "subject1", 0.3, tmp_path / name)
+        assert cid in [f[0] for f in record["failed"]], (name, record["failed"])
