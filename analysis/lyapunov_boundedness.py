@@ -19,7 +19,7 @@ from drake_exo.simulation import simulate
 from drake_exo.verification import load_results, verify, write_report
 
 _COLUMNS = ("theorem5.barrier", "theorem4.kappa", "(62)", "omega.z1", "theorem3.settle",
-            "theorem3.fine", "theorem3.residual")
+            "theorem3.residual", "reshape.window", "laws.tau", "proof.V2dot_53")
 
 
 def _simulate(path: Path, out: Path, duration: float | None, overrides: list[str]) -> Path:

@@ -96,7 +96,10 @@ class ControllerConfig:
       1/(Γθ) = 20 s unless z2 sustains them, and the observer takes over the lumped
       residual; ``leakage_target: initial`` keeps them (same proof, W* − Ŵ(0) in (64)).
     - sgn(z2) ≈ tanh(z2/ε), ε = 0.05 rad/s: below ε the robust term acts as a damping
-      Kr/ε ≤ 10 N·m·s/rad, which does not stiffen the loop.
+      Kr/ε on z2, 6 N·m·s/rad (shoulder) and 10 N·m·s/rad (elbow) with Table II's Kr: more
+      than Table II's K2 (3.3, 2.1), so for |z2| < ε the loop's damping is mostly the
+      smoothed sign's (K2 + Kr/ε = 9.3, 12.1), not K2's. It does not stiffen the loop
+      (a damping on z2, no spring), and for |z2| >> ε it is the bounded Kr of (43).
     - T_f = 0.01 s: the q̈ and torque filters at 100 rad/s, well above the ≈ 10 rad/s of the
       observer loop and slow enough not to limit explicit integrator steps.
     """
@@ -121,7 +124,8 @@ class ControllerConfig:
     theta_C: list[float] = dataclasses.field(default_factory=lambda: [0.5, 0.5])  # noqa: N815
     theta_G: list[float] = dataclasses.field(default_factory=lambda: [0.5, 0.5])  # noqa: N815
     theta_d: list[float] = dataclasses.field(default_factory=lambda: [0.2, 0.2])
-    #: Width ε [rad/s] of sgn(z2) ≈ tanh(z2/ε) in (43); 0 selects the exact sign.
+    #: Width ε [rad/s] of sgn(z2) ≈ tanh(z2/ε) in (43); 0 selects the exact sign. For
+    #: |z2| < ε it is a damping Kr/ε (6 and 10 N·m·s/rad by default, above K2's 3.3, 2.1).
     sign_width: float = 0.05
     #: Whether the observer (44), (48) runs; False holds f̂ = 0 and Ŵ_d still.
     observer: bool = True

@@ -131,8 +131,8 @@ def AddExoskeletonPlant(builder: DiagramBuilder, subject: SubjectConfig,
 
 
 #: Stiffness k of the mechanical stops [N·m/rad]: the largest effort limit (60 N·m) pushes
-#: 0.012 rad past a stop, gravity on the elbow (≈ 3 N·m) 0.6 mrad. With λmin(M) ≈ 0.03 kg·m²
-#: the contact mode is ≈ √(k/λmin(M)) ≈ 450 rad/s: runge_kutta3 needs steps of a few ms
+#: 0.012 rad past a stop, gravity on the elbow (≈ 3 N·m) 0.6 mrad. With λmin(M) ≈ 0.04 kg·m²
+#: the contact mode is ≈ √(k/λmin(M)) ≈ 340 rad/s: runge_kutta3 needs steps of a few ms
 #: only while a stop is touched (no force, so no stiffness, inside the range).
 STOP_STIFFNESS = 5000.0
 #: Hunt–Crossley damping c [s/rad] of the stops: τ = −k δ (1 + c δ̇) (δ the penetration),

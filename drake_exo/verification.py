@@ -280,11 +280,20 @@ def lyapunov_claims(scenario: Scenario, s: dict, gains_ok: bool, shared: dict | 
     claims.append(claim("theorem4.kappa", "κ of (63) > 0", "(63)", k, ">", 0.0, "1/s",
                         "; ".join(f"{n} = {v:.4g}" for n, v in kappa.items() if n != "kappa")))
     # Fit quality: the W* exist (5), (49)-(52); the residuals are the ε's.
+    # C(q, q̇) ~ (∂M/∂q)q̇ vanishes at rest: on a short run near rest RMS(C) is tiny and a
+    # ratio to it flags a fit whose absolute error is negligible (17 of 50 campaign runs).
+    # Its error is taken relative to the size C reaches at the run's speeds,
+    # max(RMS(C), RMS(M)·max‖q̇‖) (the size of ∂M/∂q is that of M for this arm: O(1) rad⁻¹).
+    C_scale = max(float(np.sqrt(np.mean(traj.C**2))),
+                  float(np.sqrt(np.mean(traj.M**2))) * float(np.max(np.linalg.norm(qd, axis=1))))
     for n, label in (("D", "M"), ("C", "C"), ("G", "G")):
         st = quantities["fits"][n]
+        rel = st["relative_rms"] if n != "C" else st["rms"] / C_scale if C_scale > 0 else 0.0
         claims.append(claim(f"fit.{n}", f"W*_{n}ᵀS_{n} reproduces {label} of the true plant on "
-                            f"the visited states (relative RMS of ε_{n})", "(49)-(51), (5)",
-                            st["relative_rms"], "<", FIT_TOLERANCE, "",
+                            f"the visited states (relative RMS of ε_{n}" + (
+                                ", relative to max(RMS(C), RMS(M)·max‖q̇‖))" if n == "C"
+                                else ")"), "(49)-(51), (5)",
+                            rel, "<", FIT_TOLERANCE, "",
                             f"RMS ε = {st['rms']:.3g}, max |ε| = {st['max_abs']:.3g}, "
                             f"‖W*‖ = {st['norm_W']:.3g}, {st['samples']} samples"))
     claims.append(claim("(61).Kr", "Kr,i >= |ε_i(t)| with ε = ε_D α̇1 + ε_C α1 + ε_G "
