@@ -282,16 +282,16 @@ def lyapunov_claims(scenario: Scenario, s: dict, gains_ok: bool, shared: dict | 
     # Fit quality: the W* exist (5), (49)-(52); the residuals are the ε's.
     # C(q, q̇) ~ (∂M/∂q)q̇ vanishes at rest: on a short run near rest RMS(C) is tiny and a
     # ratio to it flags a fit whose absolute error is negligible (17 of 50 campaign runs).
-    # Its error is taken relative to the size C reaches at the run's speeds,
-    # max(RMS(C), RMS(M)·max‖q̇‖) (the size of ∂M/∂q is that of M for this arm: O(1) rad⁻¹).
+    # Its error is taken relative to the size C has over the C network's input range,
+    # max(RMS(C), RMS(M)·max qdot_max) (∂M/∂q is of the size of M for this arm, O(1)/rad).
     C_scale = max(float(np.sqrt(np.mean(traj.C**2))),
-                  float(np.sqrt(np.mean(traj.M**2))) * float(np.max(np.linalg.norm(qd, axis=1))))
+                  float(np.sqrt(np.mean(traj.M**2))) * float(np.max(c.qdot_max)))
     for n, label in (("D", "M"), ("C", "C"), ("G", "G")):
         st = quantities["fits"][n]
         rel = st["relative_rms"] if n != "C" else st["rms"] / C_scale if C_scale > 0 else 0.0
         claims.append(claim(f"fit.{n}", f"W*_{n}ᵀS_{n} reproduces {label} of the true plant on "
                             f"the visited states (relative RMS of ε_{n}" + (
-                                ", relative to max(RMS(C), RMS(M)·max‖q̇‖))" if n == "C"
+                                ", relative to max(RMS(C), RMS(M)·qdot_max))" if n == "C"
                                 else ")"), "(49)-(51), (5)",
                             rel, "<", FIT_TOLERANCE, "",
                             f"RMS ε = {st['rms']:.3g}, max |ε| = {st['max_abs']:.3g}, "
