@@ -11,11 +11,21 @@ and returns 1 if any claim fails. The claims (see ``verify``):
 - V1 (32), V2 (38), V3 (54) along the run; (62) V̇3 <= −κV3 + Z with V̇3 the derivative of
   the logged V3 (not the formula under test), its integrated form (66), and Theorem 4's
   compact sets for z1, z2 and the weights; (61) Kr covering the NN errors.
-- Theorem 3 for every latched window: the PDNN gap settles below 2 % by the settling time
-  and below 10⁻⁴ once the window has lasted long enough, its residual decays, and the
-  measured decay rate against λρ.
-- Consistency of the controller's diagnostics with the signals, and of the verifier's
-  ground-truth model with the logged motion (1).
+- Theorem 3 for every latched window: the PDNN gap settles below 2 % by the settling time,
+  its residual decays, and the measured decay rate against λρ (the gap once the 1e-4 time
+  has passed is reported, not claimed: the reshaper's freeze makes it hold by construction).
+- The laws re-derived (``law_oracle``, independent of ``blf_control``): τ (43), f̂ (44), the
+  f̃ surrogate and the logged rate of every adaptive state against (44)-(48) (``laws.*``);
+  the prior Ŵ(0) against an independent refit (``prior.*``).
+- The proofs' steps (``proof_steps``): the identities (33)-(37), (39)-(41) = (53), the W̃
+  cancellation of (55)-(58) per network, (59); the slacks of (61) and of (62)'s V1 step.
+- The reshaping window re-derived (``reshape_oracle``): QP (19)-(20), PDNN (27), Bezier.
+- x_d inside the box (21) (which the paper imposes on the waypoints only), q inside the
+  joint range up to the mechanical stops' compliance.
+- Consistency of the controller's diagnostics with the signals.
+
+Claims that follow from others, or hold by construction on runs of ``simulate``, say so in
+their ``derived`` field (README, "What each claim can and cannot detect").
 
 Ground truth (analysis only): M, C, G of the simulated plant (with ``subject.mass_scale``),
 the simulated f_dis and the true F_h. The controller's documented deviations are kept:
@@ -888,6 +898,15 @@ def to_markdown(v: Verification, results: Path) -> str:
             lines.append(f"- {n}: relative RMS ε {_fmt(st['relative_rms'])}, RMS "
                          f"{_fmt(st['rms'])}, max {_fmt(st['max_abs'])}, ‖W*‖ "
                          f"{_fmt(st['norm_W'])} ({st['samples']} samples, {st['nodes']} nodes)")
+    pr = q.get("proof") or {}
+    if pr:
+        lines += ["", "Proof steps (slacks and terms not claimed): " + ", ".join(
+            f"{k} = {_fmt(x)}" for k, x in pr.items()) + ". `young_min_slack`: the smallest "
+            "slack of the four Young inequalities of (60) -> (62) (>= 0 by construction); "
+            "`paper_K1_step_worst`: z1ᵀK1z1 − 2λmin(K1)V1 (< 0: the step fails with the "
+            "paper's κ term); `surrogate_uncancelled_max`: K_d(f̃ − f̃_surrogate)ᵀW̃_dᵀS_d; "
+            "`smooth_sign_excess_max`: −z2ᵀK_r tanh(z2/ε) + z2ᵀε (> 0 where the smooth sign "
+            "is weaker than (61) needs); `norm_I_minus_Minv_max`: ‖I − M⁻¹‖ of K_a (59)."]
     p = q.get("pdnn", {})
     if p:
         lines += ["", f"PDNN: λ = {_fmt(p['lambda_'])} 1/s, ρ = σ_min(H)² = {_fmt(p['rho'])}, "
