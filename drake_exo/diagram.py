@@ -23,23 +23,12 @@ from collections.abc import Mapping
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
-from pydrake.systems.primitives import (
-    Adder,
-    Gain,
-    LogVectorOutput,
-    Saturation,
-    VectorLogSink,
-)
+from pydrake.systems.primitives import Adder, Gain, LogVectorOutput, Saturation, VectorLogSink
 
 from drake_exo.blf_adaptive_controller import BLFAdaptiveController
 from drake_exo.desired_trajectory import DesiredTrajectory
 from drake_exo.disturbance import DisturbanceSource
-from drake_exo.exoskeleton import (
-    HANDLE_BODY,
-    AddExoskeletonPlant,
-    ExoskeletonPlant,
-    JointStops,
-)
+from drake_exo.exoskeleton import HANDLE_BODY, AddExoskeletonPlant, ExoskeletonPlant, JointStops
 from drake_exo.human_force import AddHumanForce
 from drake_exo.impedance_model import ImpedanceModel
 from drake_exo.interaction import HandleForce, InteractionTorque

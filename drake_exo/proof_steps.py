@@ -27,6 +27,10 @@ Identities (residual ≈ 0):
   +K_dε_d; with (52)'s sign it is −K_dε_d. The bound squares it, so nothing else changes.)
   The mechanical stops add −K_d M⁻¹τ_stop.
 
+- (60): V̇3 of (55) (V̇2, the logged rates, f̃ᵀf̃̇) equals (60) plus the terms the paper
+  leaves out (saturation, sensor, stops, and K_d(f̃ − f̃_surrogate)ᵀW̃_dᵀS_d): the sum of the
+  identities above, checked as the proof writes it.
+
 Inequalities (slack >= 0): (61) −z2ᵀK_r sgn(z2) + z2ᵀε <= 0 with the exact sign; Young's
 inequalities of (60) -> (62); the last step of (62) term by term, including
 −z1ᵀK1z1 <= −2λmin(K1)V1, which needs V1 <= ½‖z1‖² but this BLF has V1 >= ½‖z1‖².
@@ -139,7 +143,8 @@ def proof_terms(scenario, s: dict, oracle, traj_a, W_star: dict,
 
     keys = ("V1_residual", "V1_scale", "V2_residual", "V2_scale", "f59_residual",
             "f59_scale", "slack61", "young", "V1_over_half_z1sq",
-            "surrogate_gap", "z1K1z1", "V1", "tanh_excess", "norm_I_minus_Minv", "t")
+            "surrogate_gap", "z1K1z1", "V1", "tanh_excess", "norm_I_minus_Minv",
+            "V3_residual", "V3_scale", "t")
     out = {k: [] for k in keys}
     for n in "DCGd":
         out[f"cancel_{n}"], out[f"cancel_{n}_scale"] = [], []
@@ -167,6 +172,7 @@ def proof_terms(scenario, s: dict, oracle, traj_a, W_star: dict,
                        "C": z2 @ ((W["W_C"] - W_star["C"]).T @ S["C"]).reshape(_N, _N) @ a1,
                        "G": z2 @ ((W["W_G"] - W_star["G"]).T @ S["DG"]),
                        "d": (A["K_d"] * A["f_tilde_law"]) @ A["Wt_d_S"]}
+        adapts, leaks = {}, {}
         for n in "DCGd":
             Wn, Wdn, Ws = W[f"W_{n}"], Wd[f"W_{n}"], W_star[n]
             Wr = (W_ref or {}).get(n)
@@ -180,6 +186,7 @@ def proof_terms(scenario, s: dict, oracle, traj_a, W_star: dict,
                     0.0 if Wr is None else Wr[:, cols])))
             if n == "d" and not c.observer:
                 adapt = cross_terms[n] = leak = 0.0
+            adapts[n], leaks[n] = adapt, leak
             out[f"cancel_{n}"].append(adapt + cross_terms[n] + leak)
             out[f"cancel_{n}_scale"].append(abs(adapt) + abs(cross_terms[n]) + abs(leak))
         out["surrogate_gap"].append((A["K_d"] * (A["ft"] - A["f_tilde_law"])) @ A["Wt_d_S"])
@@ -188,6 +195,21 @@ def proof_terms(scenario, s: dict, oracle, traj_a, W_star: dict,
         lhs = A["f_hat_dot"] - fdis_dot
         rhs = A["rhs59"] - fdis_dot
         out["f59_residual"].append(np.abs(lhs - rhs).max() if c.observer else 0.0)
+        # (60): V̇3 of (55) from V̇2, the logged rates and f̃̇, against (60) plus the
+        # terms the paper leaves out (saturation, sensor, stops, the f̃ surrogate).
+        ft, K_d, Kr, eps = A["ft"], A["K_d"], A["Kr"], A["eps"]
+        V3dot = A["V2dot"] + sum(adapts.values()) + ft @ lhs
+        tau_s = np.zeros(_N) if stops is None else stops(post["state"][j])
+        terms60 = np.array([
+            -(z1 * K1) @ z1, -(z2 * np.asarray(c.K2, float)) @ z2, -ft @ (K_d * ft),
+            -(z2 * Kr) @ A["sgn"], z2 @ eps, z2 @ ft, -ft @ (A["K_a"] @ post["f_dis"][j]),
+            -ft @ (K_d * A["eps_d"]), -ft @ fdis_dot, -sum(leaks.values()),
+            z2 @ (post["tau"][j] - post["tau_command"][j]),
+            z2 @ (traj_a.tau_e[j] - post["tau_e"][j]), z2 @ tau_s,
+            -ft @ (K_d * (A["Minv"] @ tau_s)),
+            (K_d * (ft - A["f_tilde_law"])) @ A["Wt_d_S"]])
+        out["V3_residual"].append(V3dot - terms60.sum() if c.observer else 0.0)
+        out["V3_scale"].append(abs(V3dot) + np.abs(terms60).sum())
         out["f59_scale"].append(np.abs(A["K_d"] * A["ft"]).max()
                                 + np.abs(A["K_a"] @ post["f_dis"][j]).max()
                                 + np.abs(A["K_d"] * A["Wt_d_S"]).max()

@@ -499,8 +499,8 @@ def prior_claims(scenario: Scenario, s: dict, plant, samples: int = 1000) -> lis
 
 
 PROOF_IDS = ("proof.V1dot_37", "proof.V2dot_53", "proof.cancel_D", "proof.cancel_C",
-             "proof.cancel_G", "proof.cancel_d", "proof.observer_59", "proof.(61)",
-             "proof.(62)_z1_step")
+             "proof.cancel_G", "proof.cancel_d", "proof.observer_59", "proof.V3dot_60",
+             "proof.(61)", "proof.(62)_z1_step")
 
 
 def proof_claims(scenario: Scenario, s: dict, shared: dict) -> tuple[list[Claim], dict]:
@@ -555,6 +555,16 @@ def proof_claims(scenario: Scenario, s: dict, shared: dict) -> tuple[list[Claim]
                          IDENTITY_TOLERANCE, "", f"worst at t = {ti:.3f} s"))
     else:
         out.append(not_available("proof.observer_59", "(59)", "(59)", "observer off"))
+    if c.observer:
+        m, ti = worst_rel(P["V3_residual"], P["V3_scale"])
+        out.append(claim("proof.V3dot_60", "V̇3 of (55) from V̇2, the logged rates and f̃ᵀf̃̇ "
+                         "equals (60) plus the saturation, sensor, stop and f̃-surrogate terms "
+                         "(|residual| / Σ|terms|)", "(55), (60)", m, "<=", IDENTITY_TOLERANCE,
+                         "", f"worst at t = {ti:.3f} s"))
+        out[-1].derived = ("the sum of proof.V2dot_53, proof.cancel_* and proof.observer_59 "
+                           "(checked as (60) writes it)")
+    else:
+        out.append(not_available("proof.V3dot_60", "(60)", "(60)", "observer off"))
     out.append(claim("proof.(61)", "−z2ᵀK_r sgn(z2) + z2ᵀε <= 0 at every sample, exact sign "
                      "(worst slack relative to z2ᵀK_r sgn(z2))", "(60), (61)",
                      float(np.min(P["slack61"])), ">=", 0.0, ""))

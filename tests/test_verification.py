@@ -198,7 +198,8 @@ def test_new_claims_pass_on_the_correct_run(good_verification):
                 "laws.W_G", "laws.W_d", "laws.observer", "laws.filters", "prior.D",
                 "prior.C", "prior.G", "proof.V1dot_37", "proof.V2dot_53", "proof.cancel_D",
                 "proof.cancel_C", "proof.cancel_G", "proof.cancel_d", "proof.observer_59",
-                "proof.(61)", "proof.(62)_z1_step", "reshape.window", "box.x_d",
+                "proof.V3dot_60", "proof.(61)", "proof.(62)_z1_step", "reshape.window",
+                "box.x_d",
                 "joints.limits"):
         assert claims[cid]["status"] == "pass", claims[cid]
     # The identities hold to rounding: a defect moves them by orders of magnitude more.
@@ -240,7 +241,7 @@ def test_tampered_rates_and_signals_break_the_laws_and_identities(good_run):
     lyapunov_claims(scenario, s, True, shared)
     proof = _by_id(proof_claims(scenario, s, shared)[0])
     for cid in ("proof.V1dot_37", "proof.V2dot_53", "proof.cancel_D", "proof.cancel_C",
-                "proof.cancel_G", "proof.cancel_d", "proof.observer_59"):
+                "proof.cancel_G", "proof.cancel_d", "proof.observer_59", "proof.V3dot_60"):
         assert proof[cid].status == "fail", proof[cid]
 
 
