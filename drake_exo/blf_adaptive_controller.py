@@ -10,7 +10,8 @@ Ports (sizes for the n = 2 joints shoulder, elbow):
 - inputs ``state`` (2n: measured [q; q̇]), ``reference`` (3n: the joint reference
   [q_r*; q̇_r*; q̈_r*]), ``tau_e`` (n: measured interaction torque Jᵀ F_h), and only
   with ``observer_error: oracle`` an input ``f_dis`` (n: the simulated disturbance);
-- outputs ``tau`` (n: the control (43)) and ``diagnostics`` (layout ``DIAGNOSTICS``).
+- outputs ``tau`` (n: the control (43)), ``diagnostics`` (layout ``DIAGNOSTICS``),
+  ``adaptive_state`` (the continuous state) and ``adaptive_state_derivative`` (its rate).
 
 Measurable signals only: q, q̇, τ_e, the reference and the controller's own τ. Two choices
 the paper leaves open:
@@ -99,7 +100,10 @@ class ControllerConfig:
       1/(Γθ) = 20 s unless z2 sustains them, and the observer takes over the lumped
       residual; ``leakage_target: initial`` keeps them (same proof, W* − Ŵ(0) in (64)).
     - sgn(z2) ≈ tanh(z2/ε), ε = 0.05 rad/s: below ε the robust term acts as a damping
-      Kr/ε ≤ 10 N·m·s/rad, which does not stiffen the loop.
+      Kr/ε on z2, 6 N·m·s/rad (shoulder) and 10 N·m·s/rad (elbow) with Table II's Kr: more
+      than Table II's K2 (3.3, 2.1), so for |z2| < ε the loop's damping is mostly the
+      smoothed sign's (K2 + Kr/ε = 9.3, 12.1), not K2's. It does not stiffen the loop
+      (a damping on z2, no spring), and for |z2| >> ε it is the bounded Kr of (43).
     - T_f = 0.01 s: the q̈ and torque filters at 100 rad/s, well above the ≈ 10 rad/s of the
       observer loop and slow enough not to limit explicit integrator steps.
     """
@@ -127,7 +131,8 @@ class ControllerConfig:
     theta_C: list[float] = dataclasses.field(default_factory=lambda: [0.5, 0.5])  # noqa: N815
     theta_G: list[float] = dataclasses.field(default_factory=lambda: [0.5, 0.5])  # noqa: N815
     theta_d: list[float] = dataclasses.field(default_factory=lambda: [0.2, 0.2])
-    #: Width ε [rad/s] of sgn(z2) ≈ tanh(z2/ε) in (43); 0 selects the exact sign.
+    #: Width ε [rad/s] of sgn(z2) ≈ tanh(z2/ε) in (43); 0 selects the exact sign. For
+    #: |z2| < ε it is a damping Kr/ε (6 and 10 N·m·s/rad by default, above K2's 3.3, 2.1).
     sign_width: float = 0.05
     #: Whether the observer (44), (48) runs; False holds f̂ = 0 and Ŵ_d still.
     observer: bool = True
@@ -440,6 +445,14 @@ class BLFAdaptiveController(LeafSystem):
                                      prerequisites_of_calc={self._cache.ticket()})
         #: The whole adaptive state (layout ``state_slices``), for logging and verification.
         self.DeclareStateOutputPort("adaptive_state", state_index)
+        #: Its time derivative as DoCalcTimeDerivatives computes it (same layout): the
+        #: logged rate the verification's independent re-derivation of (44)-(48) checks.
+        self.DeclareVectorOutputPort(
+            "adaptive_state_derivative", self.num_states,
+            lambda context, output: self._derivatives(
+                context, output.get_mutable_value()),
+            prerequisites_of_calc={self._cache.ticket(), *(
+                {self._f_dis.ticket()} if self.oracle else set())})
         self.DeclareInitializationUnrestrictedUpdateEvent(self._initialize)
 
     # -- computations ------------------------------------------------------------------------
@@ -494,9 +507,12 @@ class BLFAdaptiveController(LeafSystem):
             norms, v.f_hat, v.residual, v.qdd_f, v.alpha1])
 
     def DoCalcTimeDerivatives(self, context, derivatives) -> None:
+        self._derivatives(context, derivatives.get_mutable_vector().get_mutable_value())
+
+    def _derivatives(self, context, out: np.ndarray) -> None:
+        """The time derivative of the continuous state (44)-(48) and filters, into ``out``."""
         v = self._cache.Eval(context)
         x = v.x
-        out = derivatives.get_mutable_vector().get_mutable_value()
         nw = self._n_weights
         if self._use_observer:
             f_dis = self._f_dis.Eval(context) if self.oracle else v.residual

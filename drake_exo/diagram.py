@@ -12,7 +12,8 @@ One flat diagram of leaf systems, grouped by the paper's block diagram (``BLOCKS
   the LVI-PDNN (27)), impedance model (8), task-to-joint inverse kinematics.
 * ``inner_loop``: the inner-loop control — τ_e = Jᵀ F_measured, the BLF adaptive controller
   (43)-(48) and the actuators' torque saturation.
-* ``exoskeleton``: the continuous MultibodyPlant (1) with the handle force and −f_dis applied.
+* ``exoskeleton``: the continuous MultibodyPlant (1) with the handle force, −f_dis and the
+  mechanical stops at the joint limits (``exoskeleton.JointStops``) applied.
 * ``disturbance``: f_dis of (1).
 
 The blocks are not nested subdiagrams: every level of nesting costs the integrator at each
@@ -26,7 +27,7 @@ from collections.abc import Mapping
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
-from pydrake.systems.primitives import Gain, LogVectorOutput, VectorLogSink
+from pydrake.systems.primitives import Adder, Gain, LogVectorOutput, VectorLogSink
 
 from drake_exo.actuators import AddActuators
 from drake_exo.baseline_controllers import make_controller
@@ -35,7 +36,7 @@ from drake_exo.config_io import ConfigError
 from drake_exo.desired_trajectory import DesiredTrajectory
 from drake_exo.disturbance import DisturbanceSource
 from drake_exo.encoders import Encoders
-from drake_exo.exoskeleton import HANDLE_BODY, AddExoskeletonPlant, ExoskeletonPlant
+from drake_exo.exoskeleton import HANDLE_BODY, AddExoskeletonPlant, ExoskeletonPlant, JointStops
 from drake_exo.human_force import AddHumanForce
 from drake_exo.impedance_model import ImpedanceModel
 from drake_exo.interaction import HandleForce, InteractionTorque
@@ -52,12 +53,13 @@ BLOCKS = {
     "outer_loop": ("trajectory_reshaper", "impedance_model", "joint_reference"),
     "inner_loop": ("encoders", "interaction_torque", "controller", "actuators",
                    "actuator_faults"),
-    "exoskeleton": ("plant", "scene_graph", "handle_force", "minus_f_dis"),
+    "exoskeleton": ("plant", "scene_graph", "handle_force", "minus_f_dis", "joint_stops",
+                    "applied_generalized_force"),
     "disturbance": ("disturbance",),
 }
 #: Exported outputs that exist only when configured (``measured_state``: faulty encoders);
 #: ``log_periods`` may name them either way.
-OPTIONAL_OUTPUTS = ("measured_state",)
+OPTIONAL_OUTPUTS = ("measured_state", "adaptive_state_derivative")
 
 
 @dataclasses.dataclass
@@ -118,6 +120,8 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
     ``xdot_d`` (reshaped), ``x_r``, ``xdot_r`` (compliant), ``q_r``, ``qdot_r``, ``tau``
     (applied), ``tau_command``, ``tau_e``, ``f_dis``, ``diagnostics``, ``adaptive_state``
     (the controller's weights and observer, layout ``controller.state_slices``),
+    ``adaptive_state_derivative`` (its rate), ``joint_reference`` ([q_r*; q̇_r*; q̈_r*], the
+    controller's input),
     ``residual`` and ``gap`` (PDNN), ``latch_time`` (t_i of the last latched window, −1
     before the first).
 
@@ -135,9 +139,16 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
     handle = builder.AddNamedSystem(
         "handle_force", HandleForce(plant.GetBodyByName(HANDLE_BODY).index()))
     builder.Connect(handle.get_output_port(), plant.get_applied_spatial_force_input_port())
+    # (1) has f_dis on the left-hand side: the plant receives −f_dis as applied force,
+    # plus the mechanical stops at the joint limits (which a continuous plant ignores).
     negate = builder.AddNamedSystem("minus_f_dis", Gain(-1.0, 2))
-    builder.Connect(negate.get_output_port(), plant.get_applied_generalized_force_input_port())
     state = plant.get_state_output_port()
+    stops = builder.AddNamedSystem("joint_stops", JointStops(exo.geometry))
+    builder.Connect(state, stops.get_input_port())
+    applied = builder.AddNamedSystem("applied_generalized_force", Adder(2, 2))
+    builder.Connect(negate.get_output_port(), applied.get_input_port(0))
+    builder.Connect(stops.get_output_port(), applied.get_input_port(1))
+    builder.Connect(applied.get_output_port(), plant.get_applied_generalized_force_input_port())
 
     # human: force source and sensor.
     force = AddHumanForce(builder, scenario.human_force, desired, kinematics, scenario.seed,
@@ -199,17 +210,20 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
         exports[name] = reshaper.GetOutputPort(name)
     for name in ("x_r", "xdot_r"):
         exports[name] = impedance.GetOutputPort(name)
-    for name in ("q_r", "qdot_r"):
+    for name in ("q_r", "qdot_r", "joint_reference"):
         exports[name] = joints.GetOutputPort(name)
-    for name in ("diagnostics", "adaptive_state"):
-        exports[name] = controller.GetOutputPort(name)
+    for name in ("diagnostics", "adaptive_state", "adaptive_state_derivative"):
+        if controller.HasOutputPort(name):  # baselines have no adaptive state rate
+            exports[name] = controller.GetOutputPort(name)
     if measured_state is not state:
         exports["measured_state"] = measured_state
     for name, port in exports.items():
         builder.ExportOutput(port, name)
-    loggers = {name: LogVectorOutput(exports[name], builder, period)
+    # "<name>_adaptive" logs the output <name> a second time (at another period).
+    loggers = {name: LogVectorOutput(exports[name.removesuffix("_adaptive")], builder, period)
                for name, period in (log_periods or {}).items()
-               if name in exports or name not in OPTIONAL_OUTPUTS}
+               if name.removesuffix("_adaptive") in exports
+               or name.removesuffix("_adaptive") not in OPTIONAL_OUTPUTS}
     diagram = builder.Build()
     diagram.set_name("drake_exo")
     return ExoDiagram(diagram=diagram, exo=exo, kinematics=kinematics, desired=desired,
