@@ -1,4 +1,4 @@
-"""Benchmarks B1-B5 of the closed loop (issue 7): prints a table, writes JSON and a PNG.
+"""Benchmarks B1-B6 of the closed loop (issues 7, 12): prints tables, writes JSON and a PNG.
 
     python analysis/benchmarks.py --out DIR            # full: 20 s runs (tens of minutes)
     python analysis/benchmarks.py --out DIR --quick    # short horizons (a few minutes)
@@ -8,7 +8,11 @@ B1 the default scenario beside the floor (the plant under a trivial Python PD), 
 against error per integrator and accuracy (``work_precision.png``), B3 one reshaping solve per
 solver in µs, B4 wall time against N and the number of RBF nodes, B5 a lower bound on the
 closed loop's wall time (the reshaper's RK3 steps alone × the C++ cost of one RK3 step at the
-closed loop's state sizes) and the real-time factor it caps. Every run is a fresh child
+closed loop's state sizes) and the real-time factor it caps; since issue 12 (the network
+integrated per window) B5 measures what sets the floor now: the steps the 200 Hz sensor and
+the reshaper's checks force, the C++ cost per step at 1,550 states, the Python cost per
+evaluation. B6 (with B1, in the same run) the same closed loop as one flat ODE with scipy's
+solve_ivp (RK45, LSODA, BDF): wall time and agreement with the diagram. Every run is a fresh child
 process (its own peak memory, ru_maxrss); capped runs are reported as capped. Library code:
 ``drake_exo.benchmarks``.
 """
@@ -27,7 +31,7 @@ import matplotlib.pyplot as plt
 from drake_exo import benchmarks as bm
 
 #: The benchmarks ``--only`` may name.
-BENCHMARKS = ("B1", "B2", "B3", "B4", "B5")
+BENCHMARKS = ("B1", "B2", "B3", "B4", "B5", "B6")
 
 
 def _fmt(value, spec=".3g"):
@@ -51,8 +55,11 @@ def _print_b1(b1):
     print(f"  wall ratio closed loop / floor: {_fmt(b1.get('wall_ratio_to_floor'), '.1f')} "
           f"(peak RSS: the child process's ru_maxrss)")
     print(f"  barrier: max ‖z1‖ = {run['max_z1_norm']:.4f} < k_d = {run['k_d']} "
-          f"({'ok' if run['barrier_ok'] else 'BROKEN'}); settling criterion "
-          f"({'ok' if run['settling_ok'] else 'FAILED'}) over {len(run['settling'])} windows")
+          f"({'ok' if run['barrier_ok'] else 'BROKEN'}); settling criterion, gap <= 2 % "
+          f"{run['settling_time']} s after each latch "
+          f"({'ok' if run['settling_ok'] else 'FAILED'}) over {len(run['settling'])} windows; "
+          f"pdnn_max_gap {run['pdnn_max_gap']:.2e} "
+          f"({'ok' if run['pdnn_max_gap_ok'] else 'FAILED'}, <= 0.02)")
     err = b1.get("errors_vs_reference")
     if err:
         print(f"  vs reference (accuracy {b1['reference']['stats']['accuracy']:g}): "
@@ -103,6 +110,15 @@ def _print_b3(b3):
         print(f"  {r['solver']:48s} {r['us']:10.1f} µs  error {r['error_m']:.1e} m{extra}")
     print(f"  paper: PDNN {b3['paper_s']['pdnn']} s, traditional solver "
           f"{b3['paper_s']['traditional']} s")
+    budget = b3["window_budget_ms"]
+    print(f"  per-window network integration (WindowIntegrator, both axes, {b3['window_s']} s "
+          f"window; budget {budget['budget']:.0f} ms, aim {budget['aim']:.0f} ms):")
+    print(f"  {'integrator':16s} {'ms':>8s} {'steps':>6s} {'evals':>6s} {'gap@T_s':>9s} "
+          f"{'final gap':>9s} {'2 % at s':>9s}")
+    for r in b3.get("window_rows", []):
+        print(f"  {r['integrator'] + ' ' + format(r['accuracy'], 'g'):16s} {r['ms']:8.1f} "
+              f"{r['steps']:6d} {r['evaluations']:6d} {r['gap_at_settling_time']:9.2e} "
+              f"{r['final_gap']:9.1e} {r['settled_2pct_at_s']:9.4f}")
 
 
 def _print_b4(b4):
@@ -119,46 +135,67 @@ def _print_b4(b4):
 
 
 def _print_b5(b5, b1=None):
-    r, o = b5["reshaper"], b5["overhead"]
-    print(f"\nB5 lower bound on the closed loop's wall time (default scenario, "
-          f"{_fmt(b5['duration'])} s)")
-    if r.get("status") != "ok" or not r.get("applicable"):
-        print(f"  not applicable: {r.get('reason') or r.get('status')} {r.get('error', '')}")
-        return
-    print(f"  {'':34s} {'steps':>8s} {'deriv evals':>12s} {'wall s':>8s} {'µs/step':>8s} "
-          f"{'peak RSS MB':>12s}")
-    print(f"  {'(a) reshaper alone (' + str(r['continuous_states']) + ' states)':34s} "
-          f"{r['steps']:8d} {r['derivative_evaluations']:12d} {r['wall_s']:8.2f} "
-          f"{1e6 * r['wall_s'] / r['steps']:8.1f} {r['peak_rss_mb']:12.0f}")
-    median = r["median_live_step_s"]
-    print(f"      {r['integrator']} at {r['accuracy']:g}: live {r['live_time_s']:.2f} s in "
-          f"{len(r['windows'])} windows; {r['live_steps']} live steps, "
-          f"{_fmt(r['live_steps_per_s'], '.0f')}/s, median "
-          f"{_fmt(None if median is None else 1e6 * median, '.1f')} µs")
-    print(f"      RK3 stability limit of the PDNN: h = {1e6 * r['rk3_stable_step_s']:.1f} µs, "
-          f"{1 / r['rk3_stable_step_s']:.0f} steps/s -> {r['stable_limit_steps']:.0f} steps "
-          f"while live")
-    if o.get("status") != "ok":
-        print(f"  (b) integrator overhead: {o.get('status')} {o.get('error', '')}")
-        return
-    sizes = " + ".join(str(n) for _, n in o["sizes"])
-    print(f"  {'(b) C++ Integrators (' + str(o['continuous_states']) + ' states)':34s} "
-          f"{o['steps']:8d} {round(o['derivative_evaluations_per_step'] * o['steps']):12d} "
-          f"{1e-6 * o['us_per_step'] * o['steps']:8.2f} {o['us_per_step']:8.1f} "
-          f"{o['peak_rss_mb']:12.0f}")
-    print(f"      sizes {sizes}, max step {o['max_step_size']:g} s; "
-          f"{1e3 * o['us_per_state_step']:.0f} ns per state per step; per repeat: "
-          + ", ".join(f"{u:.0f}" for u in o["us_per_step_all"]) + " µs/step")
-    if "wall_floor_s" not in b5:
-        return
-    print(f"  (c) wall floor = {b5['stiff_steps']} steps × "
-          f"{b5['integrator_overhead_us_per_step']:.1f} µs = {b5['wall_floor_s']:.2f} s; "
-          f"max real-time factor {b5['max_real_time_factor']:.2f}")
-    run = (b1 or {}).get("closed_loop", {})
-    if run.get("status") == "ok" and run["stats"]["sim_time_s"] == b5["duration"]:
-        print(f"      closed loop (B1): {run['wall_s']:.1f} s wall, RTF "
-              f"{run['real_time_factor']:.2f}, {run['stats']['steps']} steps: "
-              f"{run['wall_s'] / b5['wall_floor_s']:.1f}× the floor")
+    e, o, c = b5["events"], b5["overhead"], b5["evaluation"]
+    print(f"\nB5 what sets the closed loop's wall time (default scenario, "
+          f"{_fmt(b5['duration'])} s; the network is integrated per window)")
+    if e.get("status") == "ok":
+        print(f"  (a) event-forced steps: {e['steps']} ({e['integrator']} at {e['accuracy']:g}, "
+              f"max step {e['max_step_size']} s, periodic events "
+              + ", ".join(f"{k} {v:g} s" for k, v in e["event_periods"].items())
+              + f"); C++ only: {e['wall_s']:.2f} s wall, {e['us_per_step']:.0f} µs/step, "
+              f"{1e3 * e['us_per_state_step']:.0f} ns per state per step at "
+              f"{e['continuous_states']} states, peak {e['peak_rss_mb']:.0f} MB")
+        print(f"      floor: wall >= {b5['wall_floor_s']:.2f} s, real-time factor <= "
+              f"{b5['max_real_time_factor']:.1f}")
+    else:
+        print(f"  (a) {e.get('status')} {e.get('error', '')}")
+    if o.get("status") == "ok":
+        print(f"  (b) RK3 step without events (max step {o['max_step_size']:g} s): "
+              f"{o['us_per_step']:.0f} µs/step, {1e3 * o['us_per_state_step']:.0f} ns per "
+              f"state per step")
+    if c.get("status") == "ok":
+        print(f"  (c) one full derivative evaluation at t = {c['at_t']} s (window live: "
+              f"{c['window_active']}): {c['us_per_evaluation']:.0f} µs; controller's τ with "
+              f"its inputs {c['us_controller_tau']:.0f} µs, reshaper's desired "
+              f"{c['us_reshaper_desired']:.0f} µs")
+    cl = b5.get("closed_loop")
+    if cl:
+        parts = cl["model_parts_s"]
+        print(f"  closed loop (B1): {cl['steps']} steps = {cl['event_forced_steps']} "
+              f"event-forced + {cl['error_control_steps']} by error control; "
+              f"{cl['evaluations_per_step']:.2f} evaluations per step; {cl['windows']} windows")
+        print(f"      model: steps × (b) {parts['cpp_steps_s']:.2f} s + evaluations × (c) "
+              f"{parts['evaluations_s']:.2f} s + windows × B3 {parts['windows_s']:.2f} s = "
+              f"{cl['model_s']:.2f} s against {cl['wall_s']:.2f} s measured; "
+              f"{cl['wall_to_floor']:.1f}× the floor (a)")
+
+
+def _print_b6(b6):
+    print(f"\nB6 the flat ODE peer (drake_exo.flat_closed_loop; scipy solve_ivp, rtol = atol = "
+          f"{b6['tolerance']:g}, restarted at every event instant)")
+    print(f"  {'method':7s} {'wall s':>8s} {'RTF':>6s} {'reached':>8s} {'steps':>7s} "
+          f"{'evals':>8s} {'jacs':>5s} {'µs/eval':>8s} {'max|Δq| vs diagram':>19s} "
+          f"{'latches':>8s} {'RSS MB':>7s}")
+    for r in b6["rows"]:
+        if r["status"] != "ok":
+            print(f"  {r['method']:7s} {r['status']} {r.get('error', '')}")
+            continue
+        d = r.get("vs_diagram") or {}
+        print(f"  {r['method']:7s} {r['wall_s']:8.2f} {r['real_time_factor']:6.2f} "
+              f"{r['reached_t']:8.2f} {r['steps']:7d} {r['rhs_evaluations']:8d} "
+              f"{r['njev']:5d} {_fmt(r['us_per_evaluation'], '.0f'):>8s} "
+              f"{_fmt(d.get('q_max_difference'), '.2e'):>19s} "
+              f"{'same' if r.get('same_latches') else 'differ':>8s} {r['peak_rss_mb']:7.0f}")
+    if "diagram_to_best_flat_wall_ratio" in b6:
+        print(f"  diagram wall / best flat ({b6['best_method']}): {b6['diagram_wall_s']:.2f} / "
+              f"{b6['best_wall_s']:.2f} s = {b6['diagram_to_best_flat_wall_ratio']:.2f}")
+    x = b6.get("cross_check")
+    if x and x.get("status") == "ok" and "vs_diagram_reference" in x:
+        ref = x["vs_diagram_reference"]
+        print(f"  wiring cross-check: flat RK45 at {x['tolerance']:g} vs the diagram's "
+              f"reference (accuracy {x['reference_accuracy']:g}): max |Δq| = "
+              f"{ref['q_max_difference']:.2e} rad at t = {ref['at_t']:.2f} s; latches "
+              f"{'same' if x['same_latches'] else 'DIFFER'} ({x['wall_s']:.1f} s wall)")
 
 
 def main(argv=None) -> int:
@@ -179,10 +216,15 @@ def main(argv=None) -> int:
     if "B3" in which:
         results["B3"] = bm.reshaping_solves(repeats=500 if args.quick else 2000)
         _print_b3(results["B3"])
-    if "B1" in which:
-        results["B1"] = bm.closed_loop(overrides=args.set, duration=5.0 if args.quick else None,
-                                       reference_accuracy=1e-7)
+    if "B1" in which or "B6" in which:
+        results["B1"] = bm.closed_loop(
+            overrides=args.set, duration=5.0 if args.quick else None, reference_accuracy=1e-7,
+            flat_methods=bm.FLAT_METHODS if "B6" in which else (),
+            flat_cap=60.0 if args.quick else 300.0)
         _print_b1(results["B1"])
+        if "B6" in results["B1"]:
+            results["B6"] = results["B1"].pop("B6")
+            _print_b6(results["B6"])
     if "B2" in which:
         results["B2"] = bm.work_precision(
             overrides=args.set, duration=3.6 if args.quick else 5.0,
@@ -196,8 +238,12 @@ def main(argv=None) -> int:
                                    timeout=120.0 if args.quick else 600.0)
         _print_b4(results["B4"])
     if "B5" in which:
+        window_ms = next((r["ms"] for r in results.get("B3", {}).get("window_rows", [])
+                          if r["integrator"] == "radau3"), None)
         results["B5"] = bm.lower_bound(overrides=args.set, duration=5.0 if args.quick else None,
-                                       timeout=600.0)
+                                       timeout=600.0,
+                                       closed_loop_run=results.get("B1", {}).get("closed_loop"),
+                                       window_ms=window_ms)
         _print_b5(results["B5"], results.get("B1"))
     fd, tmp = tempfile.mkstemp(dir=out, prefix=".benchmarks.", suffix=".json")
     with os.fdopen(fd, "w") as f:

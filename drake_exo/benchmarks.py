@@ -36,26 +36,35 @@ import traceback
 import numpy as np
 
 __all__ = [
+    "FLAT_METHODS",
     "PAPER_SECONDS",
     "SETTLING",
     "closed_loop",
+    "evaluation_cost_run",
+    "event_floor_run",
+    "flat_peer",
+    "flat_run",
     "floor_run",
     "integrator_overhead_run",
     "lower_bound",
+    "q_difference",
     "reshaper_run",
     "reshaping_solves",
     "run_isolated",
     "scaling",
     "settling_report",
     "trajectory_errors",
+    "window_cost",
     "work_precision",
 ]
 
 #: The paper's solve times (Remark 1): the PDNN and a "traditional" solver [s].
 PAPER_SECONDS = {"pdnn": 0.018, "traditional": 0.3}
-#: The reshaper's settling criterion: relative gap <= 2 % within 0.5 s of each latch, and
-#: <= 1e-4 at steady state (checked at the end of windows that last their full Δt).
-SETTLING = {"gap_within": 0.02, "within_s": 0.5, "steady_gap": 1e-4}
+#: The reshaper's settling criterion: relative gap <= 2 % from the settling time after each
+#: latch on (the scenario's ``reshaping.settling_time``, default 0.02 s, the paper's speed),
+#: and <= 1e-4 at steady state (checked at the end of windows that last their full Δt);
+#: ``pdnn_max_gap`` (``results.pdnn_max_gap``) <= 2 % over the run.
+SETTLING = {"gap_within": 0.02, "within_s": 0.02, "steady_gap": 1e-4}
 
 
 # --- isolation --------------------------------------------------------------------------------
@@ -114,27 +123,29 @@ def _load(scenario: str | None, overrides: list[str]):
 
 
 def settling_report(t: np.ndarray, gap: np.ndarray, latches: list[tuple[float, float]],
-                    ) -> list[dict]:
+                    within_s: float = SETTLING["within_s"]) -> list[dict]:
     """The settling criterion per latched window from logged gap samples.
 
-    ``latches`` are (t_i, end, full) triples: the latch time, when the window ended (its t_f,
-    or the next latch) and whether it lasted its full Δt within the run. Per window: the
-    largest gap on [t_i + 0.5 s, end) (must be <= 2 %; a window re-latched at 0.5 s is judged
-    at its last sample) and, if it lasted, the gap at its last sample (must be <= 1e-4).
+    ``latches`` are (t_i, end, full) triples: the latch time (from the ``latch_time``
+    signal), when the window ended (its t_f, or the next latch) and whether it lasted its full
+    Δt within the run. Per window: the largest gap on (t_i + within_s, end) (must be <= 2 %;
+    a window re-latched sooner is judged at its last sample) and, if it lasted, the gap at
+    its last sample (must be <= 1e-4). ``within_s`` [s] is the settling time.
     """
     rows = []
     step = float(np.min(np.diff(t))) if len(t) > 1 else 0.0
     for t_i, end, full in latches:
-        # From 0.5 s after the latch, or (a window re-latched at 0.5 s) its last sample.
-        start = min(t_i + SETTLING["within_s"], end - step)
+        # From the settling time after the latch, or (a window re-latched sooner) its last
+        # sample.
+        start = min(t_i + within_s + 1e-6, end - step)
         settled = (t >= start - 1e-9) & (t < end - 1e-9)
-        row = dict(t_i=t_i, end=end, full_window=full,
-                   max_gap_after_0_5s=float(gap[settled].max()) if settled.any() else None)
+        row = dict(t_i=t_i, end=end, full_window=full, within_s=within_s,
+                   max_gap_after_settling=float(gap[settled].max()) if settled.any() else None)
         if full:
             last = np.flatnonzero((t < end - 1e-9) & (t >= t_i))
             row["final_gap"] = float(gap[last[-1]]) if len(last) else None
-        row["ok"] = ((row["max_gap_after_0_5s"] is None
-                      or row["max_gap_after_0_5s"] <= SETTLING["gap_within"])
+        row["ok"] = ((row["max_gap_after_settling"] is None
+                      or row["max_gap_after_settling"] <= SETTLING["gap_within"])
                      and (not full or row["final_gap"] is None
                           or row["final_gap"] <= SETTLING["steady_gap"]))
         rows.append(row)
@@ -167,7 +178,8 @@ def _sim_run(progress, scenario, overrides, integrator, accuracy, duration):
     gap = s["gap"][:, 0]
     latches = latch_times(s["latch_time"])
     report = settling_report(s["t"], gap, _windows_from_run(s["t"], gap,
-                                                            sc.reshaping.window, latches))
+                                                            sc.reshaping.window, latches),
+                             within_s=sc.reshaping.settling_time)
     stats = dict(result.stats)
     return dict(
         stats=stats, wall_s=stats["wall_time_s"], wall_with_build_s=wall_total,
@@ -175,7 +187,10 @@ def _sim_run(progress, scenario, overrides, integrator, accuracy, duration):
         max_z1_norm=result.max_z1_norm, k_d=sc.controller.k_d,
         barrier_ok=bool(result.max_z1_norm < sc.controller.k_d),
         human_effort=summary["human_effort"], pdnn_max_gap=summary["pdnn_max_gap"],
+        pdnn_max_gap_ok=bool(summary["pdnn_max_gap"] <= SETTLING["gap_within"]),
+        settling_time=sc.reshaping.settling_time, windows=len(latches),
         settling=report, settling_ok=all(r["ok"] for r in report),
+        latch_times_list=[float(x) for x in latches],
         t=s["t"].tolist(), q=s["state"][:, :2].tolist(),
         t_adaptive=s["t_adaptive"].tolist(),
         weights=s["adaptive_state"][:, :result.exo.controller.state_slices["W_d"].stop]
@@ -264,9 +279,27 @@ def trajectory_errors(run: dict, reference: dict) -> dict:
     return out
 
 
+def q_difference(run: dict, other: dict) -> dict:
+    """Max |q − q_other| [rad] over the common sample times of two runs (dicts with ``t``
+    and ``q``), and when it occurs."""
+    t, q = np.asarray(run["t"]), np.asarray(run["q"])
+    t_o, q_o = np.asarray(other["t"]), np.asarray(other["q"])
+    n = min(len(t), len(t_o))
+    if n == 0:
+        return dict(q_max_difference=None, at_t=None, compared_until=0.0)
+    if not np.allclose(t[:n], t_o[:n], atol=1e-9):
+        raise ValueError("runs are not sampled on the same times")
+    err = np.max(np.abs(q[:n] - q_o[:n]), axis=1)
+    k = int(np.argmax(err))
+    return dict(q_max_difference=float(err[k]), at_t=float(t[k]),
+                compared_until=float(t[n - 1]))
+
+
 def closed_loop(scenario=None, overrides=(), duration=None, reference_accuracy=1e-7,
-                reference_integrator=None, timeout=None) -> dict:
-    """B1: the closed loop, its floor and their ratio, with the fidelity checks."""
+                reference_integrator=None, timeout=None, flat_methods=(),
+                flat_tolerance=1e-4, flat_tight_tolerance=1e-9, flat_cap=None) -> dict:
+    """B1: the closed loop, its floor and their ratio, with the fidelity checks; and B6
+    (``flat_methods`` non-empty): the flat ODE peer in the same run (``flat_peer``)."""
     run = run_isolated(_sim_run, timeout, scenario=scenario, overrides=list(overrides),
                        integrator=None, accuracy=None, duration=duration)
     floor = run_isolated(floor_run, timeout, scenario=scenario, overrides=list(overrides),
@@ -274,17 +307,113 @@ def closed_loop(scenario=None, overrides=(), duration=None, reference_accuracy=1
     out = dict(closed_loop=run, floor=floor)
     if run.get("status") == "ok" and floor.get("status") == "ok":
         out["wall_ratio_to_floor"] = run["wall_s"] / floor["wall_s"]
+    ref = None
     if reference_accuracy:
         ref = run_isolated(_sim_run, timeout, scenario=scenario, overrides=list(overrides),
                            integrator=reference_integrator, accuracy=reference_accuracy,
                            duration=duration)
-        out["reference"] = {k: v for k, v in ref.items()
-                            if k not in ("t", "q", "t_adaptive", "weights")}
         if run.get("status") == "ok" and ref.get("status") == "ok":
             out["errors_vs_reference"] = trajectory_errors(run, ref)
+    if flat_methods:
+        out["B6"] = flat_peer(run, ref, scenario=scenario, overrides=overrides,
+                              duration=duration, methods=flat_methods,
+                              tolerance=flat_tolerance, tight_tolerance=flat_tight_tolerance,
+                              cap=flat_cap, timeout=timeout)
+    if ref is not None:
+        out["reference"] = {k: v for k, v in ref.items()
+                            if k not in ("t", "q", "t_adaptive", "weights")}
     for r in (run,):
         for k in ("t", "q", "t_adaptive", "weights"):
             r.pop(k, None)
+    return out
+
+
+# --- B6 --------------------------------------------------------------------------------------
+
+#: scipy methods of B6 (``drake_exo.flat_closed_loop``).
+FLAT_METHODS = ("RK45", "LSODA", "BDF")
+
+
+def flat_run(progress=None, scenario=None, overrides=(), method="RK45", rtol=1e-4,
+             atol=1e-4, duration=None, wall_cap=None) -> dict:
+    """One run of the flat ODE (``FlatClosedLoop.simulate``; child process body)."""
+    from drake_exo.flat_closed_loop import FlatClosedLoop
+
+    sc = _load(scenario, overrides)
+    start = time.perf_counter()
+    flat = FlatClosedLoop(sc)
+    build = time.perf_counter() - start
+    result = flat.simulate(method, rtol=rtol, atol=atol, duration=duration,
+                           progress=progress, wall_cap=wall_cap)
+    st = result.stats
+    evals = st["rhs_evaluations"]
+    return dict(stats=st, wall_s=st["wall_s"], build_s=build,
+                real_time_factor=st["real_time_factor"],
+                complete=bool(st["reached_t"] >= st["sim_time_s"] - 1e-9),
+                us_per_evaluation=1e6 * st["wall_s"] / evals if evals else None,
+                latch_times=result.latch_times, max_z1_norm=result.max_z1_norm,
+                t=result.t.tolist(), q=result.q.tolist())
+
+
+def _same_latches(flat: dict, diagram: dict) -> bool:
+    """Whether the flat run latched its windows at the diagram run's times."""
+    a, b = flat["latch_times"], diagram.get("latch_times_list", [])
+    return len(a) == len(b) and bool(np.allclose(a, b, atol=1e-9))
+
+
+def flat_peer(diagram_run: dict, reference_run: dict | None, scenario=None, overrides=(),
+              duration=None, methods=FLAT_METHODS, tolerance=1e-4, tight_tolerance=1e-9,
+              cap=None, timeout=None) -> dict:
+    """B6: the flat ODE per scipy method at rtol = atol = ``tolerance`` (the diagram's
+    accuracy), wall time and max |q_diagram − q_flat|; and the wiring cross-check: a flat
+    RK45 run at ``tight_tolerance`` against the diagram's tight reference run (B1's, accuracy
+    1e-7), where integration error no longer hides a wiring difference. ``cap`` [s] stops a
+    method's run early (reported with the time it reached; B6's BDF restarts at every 5 ms
+    piece with a fresh finite-difference Jacobian of 1,550 evaluations). Ratio of the
+    diagram's wall time to the best complete method's."""
+    rows = []
+    have_diagram = diagram_run.get("status") == "ok"
+    for method in methods:
+        r = run_isolated(flat_run, timeout, scenario=scenario, overrides=list(overrides),
+                         method=method, rtol=tolerance, atol=tolerance, duration=duration,
+                         wall_cap=cap)
+        row = dict(method=method, tolerance=tolerance, status=r.get("status"))
+        if r.get("status") == "ok":
+            row.update({k: r[k] for k in ("wall_s", "build_s", "real_time_factor", "complete",
+                                          "us_per_evaluation", "max_z1_norm", "peak_rss_mb")})
+            row.update({k: r["stats"][k] for k in ("reached_t", "pieces", "steps", "nfev",
+                                                   "njev", "nlu", "rhs_evaluations")})
+            row["latch_times"] = r["latch_times"]
+            if have_diagram:
+                row["vs_diagram"] = q_difference(diagram_run, r)
+                row["same_latches"] = _same_latches(r, diagram_run)
+        else:
+            row.update(error=r.get("error"), reached_t=r.get("reached_t"))
+        rows.append(row)
+    out = dict(rows=rows, tolerance=tolerance)
+    complete = [row for row in rows if row.get("complete")]
+    if have_diagram and complete:
+        best = min(complete, key=lambda row: row["wall_s"])
+        out.update(best_method=best["method"], best_wall_s=best["wall_s"],
+                   diagram_wall_s=diagram_run["wall_s"],
+                   diagram_to_best_flat_wall_ratio=diagram_run["wall_s"] / best["wall_s"])
+    if tight_tolerance:
+        tight = run_isolated(flat_run, timeout, scenario=scenario, overrides=list(overrides),
+                             method="RK45", rtol=tight_tolerance, atol=tight_tolerance,
+                             duration=duration)
+        cross = dict(method="RK45", tolerance=tight_tolerance, status=tight.get("status"))
+        if tight.get("status") == "ok":
+            cross.update(wall_s=tight["wall_s"], steps=tight["stats"]["steps"],
+                         latch_times=tight["latch_times"])
+            if reference_run is not None and reference_run.get("status") == "ok":
+                cross["reference_accuracy"] = reference_run["stats"]["accuracy"]
+                cross["vs_diagram_reference"] = q_difference(reference_run, tight)
+                cross["same_latches"] = _same_latches(tight, reference_run)
+            if have_diagram:
+                cross["vs_diagram"] = q_difference(diagram_run, tight)
+        else:
+            cross["error"] = tight.get("error")
+        out["cross_check"] = cross
     return out
 
 
@@ -384,9 +513,17 @@ def _median_us(fn, repeats: int) -> float:
     return 1e6 * float(np.median(samples))
 
 
-def reshaping_solves(repeats: int = 2000, f_h=(10.0, -6.0), t_i: float = 3.0) -> dict:
+#: Budget and aim for one window's network integration, both axes [ms] (issue 12).
+WINDOW_BUDGET_MS = {"budget": 100.0, "aim": 20.0}
+
+
+def reshaping_solves(repeats: int = 2000, f_h=(10.0, -6.0), t_i: float = 3.0,
+                     window_integrators=("radau3", "radau1", "implicit_euler"),
+                     window_repeats: int = 3) -> dict:
     """B3: one reshaping solve (a window of the default scenario's first trajectory, no bound
-    active) by each solver, median over ``repeats`` [µs], and each one's error [m]."""
+    active) by each solver, median over ``repeats`` [µs], and each one's error [m]; and the
+    per-window network integration (``window_cost``) per integrator at the default settling
+    time, both axes, beside the exact solve and the paper's 0.018 s."""
     from drake_exo import reshaping_qp as rq
     from drake_exo.desired_trajectory import DesiredTrajectory, DesiredTrajectoryConfig
     from drake_exo.trajectory_reshaper import ReshapingConfig
@@ -437,8 +574,49 @@ def reshaping_solves(repeats: int = 2000, f_h=(10.0, -6.0), t_i: float = 3.0) ->
         rows.append(dict(solver=f"PDNN to {tol:g} (fixed-step RK3, one axis)",
                          us=_median_us(pdnn, 5), network_time_s=network_t, steps=steps,
                          error_m=float(np.max(np.abs(v[:n] - phi_opt)))))
-    return dict(rows=rows, paper_s=PAPER_SECONDS, lam=lam,
-                settling_time=cfg.settling_time)
+    mu_w = np.array(mus)
+    bounds = [qp.bounds(x_d[a], lo[a], hi[a]) for a in range(2)]
+    lower_w, upper_w = (np.array([b[k] for b in bounds]) for k in (0, 1))
+    phi_w = np.array([exact[a] - x_d[a] for a in range(2)])
+    window = [window_cost(qp, lam, name, cfg.pdnn_accuracy, cfg.window, mu_w, lower_w,
+                          upper_w, phi_w, cfg.settling_time, window_repeats)
+              for name in window_integrators]
+    return dict(rows=rows, window_rows=window, paper_s=PAPER_SECONDS, lam=lam,
+                settling_time=cfg.settling_time, window_s=cfg.window,
+                window_budget_ms=WINDOW_BUDGET_MS)
+
+
+def window_cost(qp, lam: float, integrator: str, accuracy: float, duration: float,
+                mu: np.ndarray, lower: np.ndarray, upper: np.ndarray, phi_opt: np.ndarray,
+                settling_time: float, repeats: int = 3) -> dict:
+    """B3: the per-window PDNN integration (``WindowIntegrator.integrate``, both axes, a
+    window of ``duration`` [s]) with one integrator: median wall [ms] over ``repeats`` (a
+    fresh integrator, as the reshaper builds one, plus ``repeats`` calls), steps and field
+    evaluations; and its accuracy against the exact optimum ``phi_opt`` (2, N): the relative
+    gap at ``settling_time`` and at the window's end, and when the gap last exceeds 2 %
+    (on a 0.1 ms grid of the spline)."""
+    from drake_exo.pdnn_network import WindowIntegrator
+
+    wi = WindowIntegrator(qp, lam, integrator, accuracy)
+    samples = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        trajectory = wi.integrate(duration, mu, lower, upper)
+        samples.append(time.perf_counter() - start)
+    n = phi_opt.shape[1]
+    scale = 1.0 / float(np.linalg.norm(phi_opt))
+
+    def gap(t):
+        return float(np.linalg.norm(trajectory.evaluate(t)[0][:, :n] - phi_opt)) * scale
+
+    grid = np.arange(0.0, duration + 1e-12, 1e-4)
+    gaps = np.array([gap(t) for t in grid])
+    above = np.flatnonzero(gaps > SETTLING["gap_within"])
+    return dict(integrator=integrator, accuracy=accuracy, ms=1e3 * float(np.median(samples)),
+                ms_all=[1e3 * x for x in samples], steps=wi.last_steps,
+                evaluations=wi.last_evaluations, gap_at_settling_time=gap(settling_time),
+                final_gap=gap(duration),
+                settled_2pct_at_s=float(grid[above[-1] + 1]) if len(above) else 0.0)
 
 
 # --- B4 --------------------------------------------------------------------------------------
@@ -669,29 +847,163 @@ def integrator_overhead_run(progress=None, scenario=None, overrides=(), max_step
                 us_per_step_all=per_step, us_per_state_step=us / total)
 
 
-def lower_bound(scenario=None, overrides=(), duration=None, max_step_size=2e-4,
-                overhead_steps=5000, repeats=3, timeout=None) -> dict:
-    """B5: a floor on the closed loop's wall time that no optimization of its Python beats.
+def event_floor_run(progress=None, scenario=None, overrides=(), duration=None) -> dict:
+    """B5 (a): the steps the closed loop's discrete events and maximum step force on any
+    integrator, and their C++ cost at its state sizes.
 
-    ``stiff_steps`` (the reshaper-only run's RK3 steps to ``duration``, ``reshaper_run``) times
-    ``integrator_overhead_us_per_step`` (``integrator_overhead_run``) is ``wall_floor_s`` [s]:
-    the closed loop needs at least those steps (the reshaper is in it, with the same force,
-    integrator and accuracy) and each costs at least the C++ overhead of a step at its state
-    sizes. ``max_real_time_factor`` = duration / wall_floor_s is then the best real-time
-    factor any per-evaluation cost >= 0 could reach at this stiffness and state size. Each
-    part runs in its own child process (``run_isolated``).
+    The closed loop's continuous states as C++ ``Integrator`` primitives (one per leaf
+    system with continuous state, of its size, driven by a ``ConstantVectorSource``: every
+    error estimate is 0) beside C++ ``ZeroOrderHold`` s at the force sensor's sample period
+    and the reshaper's check period (the diagram's periodic updates, without their Python),
+    with the scenario's SimulatorConfig (so ``max_step_size`` too), advanced in the 100 chunks
+    ``simulate`` uses. ``steps`` is then the floor no error control can go below, and
+    ``wall_s`` [s] their cost with no Python at all.
     """
-    stiff = run_isolated(reshaper_run, timeout, scenario=scenario, overrides=list(overrides),
-                         duration=duration)
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource, Integrator, ZeroOrderHold
+
+    from drake_exo.diagram import build_diagram
+    from drake_exo.simulation import simulator_config
+
+    sc = _load(scenario, overrides)
+    end = sc.duration if duration is None else duration
+    sizes = [(s.get_name(), s.num_continuous_states())
+             for s in _leaf_systems(build_diagram(sc).diagram)
+             if s.num_continuous_states() > 0]
+    builder = DiagramBuilder()
+    for name, n in sizes:
+        source = builder.AddNamedSystem(f"{name}_input", ConstantVectorSource(np.ones(n)))
+        integrator = builder.AddNamedSystem(name, Integrator(n))
+        builder.Connect(source.get_output_port(), integrator.get_input_port())
+    periods = {}
+    if sc.human_force.sensor.enabled and sc.human_force.sensor.sampled:
+        periods["force_sensor"] = 1.0 / sc.human_force.sensor.sample_rate
+    if sc.reshaping.enabled:
+        periods["reshaper_check"] = sc.reshaping.check_period
+    for name, period in periods.items():
+        source = builder.AddNamedSystem(f"{name}_input", ConstantVectorSource(np.ones(2)))
+        hold = builder.AddNamedSystem(name, ZeroOrderHold(period, 2))
+        builder.Connect(source.get_output_port(), hold.get_input_port())
+    diagram = builder.Build()
+    config = simulator_config(sc)
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(config, simulator)
+    start = time.perf_counter()
+    simulator.Initialize()
+    _advance(simulator, end, progress)
+    wall = time.perf_counter() - start
+    integ = simulator.get_integrator()
+    steps = integ.get_num_steps_taken()
+    total = sum(n for _, n in sizes)
+    return dict(duration=end, sizes=sizes, continuous_states=total, event_periods=periods,
+                integrator=config.integration_scheme, accuracy=config.accuracy,
+                max_step_size=config.max_step_size, steps=steps,
+                derivative_evaluations=integ.get_num_derivative_evaluations(), wall_s=wall,
+                us_per_step=1e6 * wall / steps, us_per_state_step=1e6 * wall / steps / total)
+
+
+def evaluation_cost_run(progress=None, scenario=None, overrides=(), at_t: float = 3.3,
+                        repeats: int = 300) -> dict:
+    """B5 (c): µs per derivative evaluation of the whole diagram, Python included.
+
+    The default scenario simulated to ``at_t`` [s] (inside the first push's window, so the
+    reshaper evaluates its Bezier and network trajectory), then ``repeats`` calls of
+    ``CalcTimeDerivatives`` on the root context, each after setting its time and touching its
+    continuous state so that every cache is recomputed, as at an integrator stage; median
+    [µs]. Also the median cost of evaluating only the controller's ``tau`` (everything
+    upstream of it and its own cache: nearly the whole diagram) and the reshaper's
+    ``desired`` output after the same invalidation.
+    """
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+
+    from drake_exo.diagram import build_diagram
+    from drake_exo.simulation import simulator_config
+
+    sc = _load(scenario, overrides)
+    exo = build_diagram(sc)
+    simulator = Simulator(exo.diagram)
+    ApplySimulatorConfig(simulator_config(sc), simulator)
+    context = simulator.get_mutable_context()
+    plant_context = exo.plant.GetMyMutableContextFromRoot(context)
+    exo.plant.SetPositions(plant_context, exo.q0 + np.asarray(sc.initial_joint_error))
+    simulator.Initialize()
+    simulator.AdvanceTo(at_t)
+    if progress is not None:
+        progress.value = at_t
+    derivatives = exo.diagram.AllocateTimeDerivatives()
+    x = context.get_continuous_state_vector()
+    x0 = x.GetAtIndex(0)
+    ctrl_context = exo.controller.GetMyContextFromRoot(context)
+    reshaper_context = exo.reshaper.GetMyContextFromRoot(context)
+    tau = exo.controller.GetOutputPort("tau")
+    desired = exo.reshaper.GetOutputPort("desired")
+
+    t = context.get_time()
+
+    def touch():
+        context.SetTime(t)
+        context.get_mutable_continuous_state_vector().SetAtIndex(0, x0)
+
+    def timed(fn):
+        samples = np.empty(repeats)
+        for k in range(repeats):
+            touch()
+            start = time.perf_counter()
+            fn()
+            samples[k] = time.perf_counter() - start
+        return 1e6 * float(np.median(samples))
+
+    full = timed(lambda: exo.diagram.CalcTimeDerivatives(context, derivatives))
+    controller = timed(lambda: tau.Eval(ctrl_context))
+    reshaper = timed(lambda: desired.Eval(reshaper_context))
+    return dict(at_t=at_t, repeats=repeats, us_per_evaluation=full,
+                us_controller_tau=controller, us_reshaper_desired=reshaper,
+                window_active=bool(exo.reshaper.latched_window(reshaper_context).active),
+                continuous_states=exo.diagram.num_continuous_states())
+
+
+def lower_bound(scenario=None, overrides=(), duration=None, max_step_size=2e-4,
+                overhead_steps=5000, repeats=3, timeout=None, closed_loop_run=None,
+                window_ms=None) -> dict:
+    """B5: what sets the closed loop's wall time now that the network is integrated per
+    window (it no longer pins the step).
+
+    (a) ``event_floor_run``: the steps the 200 Hz sensor samples, the reshaper's checks and
+    the maximum step force, and their C++ cost; ``wall_floor_s`` [s] = that run's wall, the
+    floor no optimization of the Python can beat, and ``max_real_time_factor`` its cap.
+    (b) ``integrator_overhead_run``: the C++ cost of one RK3 step per continuous state.
+    (c) ``evaluation_cost_run``: µs per full derivative evaluation (Python included).
+    With ``closed_loop_run`` (B1's run), the split of its steps into event-forced and
+    error-control-forced, and a cost model steps × (b) + evaluations × (c) + windows ×
+    ``window_ms`` (B3's per-window network cost) against its measured wall.
+    """
+    events = run_isolated(event_floor_run, timeout, scenario=scenario,
+                          overrides=list(overrides), duration=duration)
     overhead = run_isolated(integrator_overhead_run, timeout, scenario=scenario,
                             overrides=list(overrides), max_step_size=max_step_size,
                             steps=overhead_steps, repeats=repeats)
-    out = dict(reshaper=stiff, overhead=overhead, duration=stiff.get("duration", duration),
-               applicable=stiff.get("applicable"))
-    if (stiff.get("status") == "ok" and stiff.get("applicable")
-            and overhead.get("status") == "ok"):
-        floor = stiff["steps"] * overhead["us_per_step"] * 1e-6
-        out.update(stiff_steps=stiff["steps"],
-                   integrator_overhead_us_per_step=overhead["us_per_step"],
-                   wall_floor_s=floor, max_real_time_factor=stiff["duration"] / floor)
+    evaluation = run_isolated(evaluation_cost_run, timeout, scenario=scenario,
+                              overrides=list(overrides))
+    out = dict(events=events, overhead=overhead, evaluation=evaluation,
+               duration=events.get("duration", duration))
+    if events.get("status") == "ok":
+        out.update(event_steps=events["steps"], wall_floor_s=events["wall_s"],
+                   max_real_time_factor=events["duration"] / events["wall_s"])
+    run = closed_loop_run or {}
+    if (run.get("status") == "ok" and events.get("status") == "ok"
+            and overhead.get("status") == "ok" and evaluation.get("status") == "ok"):
+        steps = run["stats"]["steps"]
+        evals = run["stats"]["derivative_evaluations"]
+        windows = run.get("windows", 0)
+        parts = dict(cpp_steps_s=steps * overhead["us_per_step"] * 1e-6,
+                     evaluations_s=evals * evaluation["us_per_evaluation"] * 1e-6,
+                     windows_s=windows * (window_ms or 0.0) * 1e-3)
+        out["closed_loop"] = dict(
+            steps=steps, evaluations=evals, windows=windows,
+            event_forced_steps=events["steps"],
+            error_control_steps=steps - events["steps"],
+            evaluations_per_step=evals / steps, wall_s=run["wall_s"],
+            model_parts_s=parts, model_s=sum(parts.values()),
+            wall_to_floor=run["wall_s"] / events["wall_s"])
     return out

@@ -1,0 +1,438 @@
+"""The closed loop of Fig. 2 as one flat ODE, solved with scipy's ``solve_ivp`` (B6's peer).
+
+What a researcher would write instead of a Drake diagram: every continuous state in one
+numpy vector and one right-hand side built from the pure-function layer,
+
+    y = [q (2), q̇ (2), x_r (2), ẋ_r (2), controller (1542: BLFAdaptiveController.state_slices)]
+
+- plant (1): M(q)q̈ + C(q, q̇)q̇ + G(q) + M_v q̇ + f_dis = τ_a + Jᵀ F_h, M, C, G in closed form
+  (``kinematics.ArmDynamics`` of the scenario's plant), τ_a the command saturated at the
+  effort limits, f_dis from ``disturbance.disturbance_torque``, F_h the pulses of
+  ``human_force.pulse_force``;
+- impedance (8): ẍ_r = ẍ_d + M⁻¹(F_m − D(ẋ_r − ẋ_d) − K(x_r − x_d)), F_m the measured force;
+- task → joint: ``ArmKinematics.joint_reference``;
+- controller (43)-(48): ``blf_control`` (tracking terms, control, observer, the four adaptive
+  laws one by one) on ``rbf`` features, with the lattices and initial weights of a
+  ``BLFAdaptiveController`` built from the same configuration (used as a parameter set only);
+- reshaper (9)-(27): the same latch logic as ``TrajectoryReshaper`` (per-window mode),
+  re-implemented here from the public pure parts (``ScaledReshapingQp``, ``BezierBasis``,
+  ``DesiredTrajectory``) and the same per-window network (``pdnn_network.WindowIntegrator``);
+- force sensor: sampled (``force_sensor``: y_k = a y_{k−1} + (1 − a)(F_h(t_k) + bias + n_k),
+  F_m = deadband(y_k) held), or ideal (F_m = F_h).
+
+The sensor samples and the reshaper's checks are discrete events, so the ODE is integrated
+piecewise between event instants (``solve_ivp`` restarted at each, as a researcher would),
+and at an instant the reshaper's check runs before the sensor's sample, as Drake orders an
+unrestricted update before a discrete one. The initial step of each piece is the previous
+piece's largest step.
+
+Supported: ``human_force.kind`` "pulses" or "none", a sampled or disabled sensor,
+``reshaping.pdnn_integration: per_window``; anything else raises ValueError.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+import scipy.integrate
+from pydrake.systems.framework import DiagramBuilder
+
+from drake_exo import blf_control as blf
+from drake_exo.blf_adaptive_controller import BLFAdaptiveController
+from drake_exo.desired_trajectory import DesiredTrajectory
+from drake_exo.disturbance import disturbance_torque
+from drake_exo.exoskeleton import AddExoskeletonPlant
+from drake_exo.force_sensor import deadband, filter_time_constant, noise_samples
+from drake_exo.human_force import pulse_force
+from drake_exo.kinematics import ArmDynamics, ArmKinematics
+from drake_exo.pdnn_network import PdnnTrajectory, WindowIntegrator
+from drake_exo.reshaping_qp import BezierBasis, ScaledReshapingQp
+from drake_exo.scenario import Scenario
+
+__all__ = ["METHODS", "FlatClosedLoop", "FlatRun", "FlatWindow"]
+
+#: scipy methods B6 runs.
+METHODS = ("RK45", "BDF", "LSODA")
+_EPS = 1e-9
+_N = 2
+
+
+@dataclasses.dataclass(frozen=True)
+class FlatWindow:
+    """The reshaper's latched window (as ``trajectory_reshaper.ReshapingWindow``, the fields
+    the reference needs)."""
+
+    active: bool = False
+    t_i: float = -np.inf
+    t_f: float = -np.inf
+    lower: np.ndarray | None = None
+    upper: np.ndarray | None = None
+    frozen: tuple = ()
+    trajectory: PdnnTrajectory | None = None
+    pushing: bool = False
+
+
+@dataclasses.dataclass
+class FlatRun:
+    """Samples and statistics of one flat run."""
+
+    t: np.ndarray
+    q: np.ndarray
+    latch_times: list[float]
+    max_z1_norm: float
+    stats: dict
+
+
+class FlatClosedLoop:
+    """The flat ODE for one scenario (module docstring)."""
+
+    def __init__(self, scenario: Scenario):
+        sc = scenario
+        if sc.human_force.kind not in ("pulses", "none"):
+            raise ValueError(f"{sc.source}: human_force.kind {sc.human_force.kind!r}: the flat "
+                             f"ODE supports 'pulses' and 'none'")
+        sensor = sc.human_force.sensor
+        if sensor.enabled and not sensor.sampled:
+            raise ValueError(f"{sc.source}: human_force.sensor.sampled false: the flat ODE "
+                             f"models the sampled sensor only")
+        if sc.reshaping.enabled and sc.reshaping.pdnn_integration != "per_window":
+            raise ValueError(f"{sc.source}: reshaping.pdnn_integration "
+                             f"{sc.reshaping.pdnn_integration!r}: the flat ODE integrates "
+                             f"the network per window")
+        self.scenario = sc
+        exo = AddExoskeletonPlant(DiagramBuilder(), sc.subject, sc.source)
+        self.dynamics = ArmDynamics.from_plant(exo.plant)
+        self.kinematics = ArmKinematics(*exo.geometry.lengths)
+        self.desired = DesiredTrajectory(sc.desired_trajectory)
+        self._pulses = list(sc.human_force.pulses) if sc.human_force.kind == "pulses" else []
+
+        # Controller: the parameters of the diagram's controller (lattices, initial weights).
+        nominal = AddExoskeletonPlant(DiagramBuilder(),
+                                      dataclasses.replace(sc.subject, mass_scale=1.0),
+                                      sc.source)
+        ctrl = BLFAdaptiveController(sc.controller, nominal, sc.source)
+        c = sc.controller
+        self._ctrl = ctrl
+        self._sl = ctrl.state_slices
+        self._shapes = ctrl.state_shapes
+        self._limits = ctrl.effort_limits
+        self._k_d, self._T_f = float(c.k_d), float(c.filter_time_constant)
+        self._K1, self._K2, self._Kr, self._K_d = (np.asarray(v, float)
+                                                   for v in (c.K1, c.K2, c.Kr, c.K_d))
+        self._gains = {k: (np.asarray(getattr(c, f"Gamma_{k}"), float),
+                           np.asarray(getattr(c, f"theta_{k}"), float)) for k in "DCGd"}
+        x0 = ctrl.initial_state
+        self._W_ref = {k: (x0[self._sl[f"W_{k}"]].reshape(self._shapes[f"W_{k}"])
+                           if c.leakage_target == "initial" else None) for k in "DCGd"}
+        self._observer, self._oracle = bool(c.observer), c.observer_error == "oracle"
+
+        # Impedance (8).
+        imp = sc.impedance
+        self._impedance = imp.enabled
+        self._inv_m = 1.0 / np.asarray(imp.inertia, float)
+        self._D, self._K = np.asarray(imp.damping, float), np.asarray(imp.stiffness, float)
+
+        # Sensor.
+        self._sensor = sensor.enabled
+        self._rate = float(sensor.sample_rate)
+        self._std, self._bias = (np.asarray(sensor.noise_std, float),
+                                 np.asarray(sensor.bias, float))
+        self._width = float(sensor.deadband)
+        self._a = (math.exp(-1.0 / (self._rate * filter_time_constant(sensor.cutoff_frequency)))
+                   if sensor.cutoff_frequency > 0 else 0.0)
+
+        # Reshaper.
+        r = sc.reshaping
+        self._reshaping = r.enabled
+        n = r.num_waypoints
+        self._nw = n
+        self._qp = ScaledReshapingQp(n, r.alpha)
+        self._lam = self._qp.lambda_for(r.settling_time)
+        self._bezier = BezierBasis(n)
+        self._offsets = r.delta * np.arange(n)
+        self._free = np.ones(n)
+        self._free[self._qp.pinned] = 0.0
+        self._box = (np.asarray(r.lower_bound, float), np.asarray(r.upper_bound, float))
+        self.window_integrator = (WindowIntegrator(self._qp, self._lam, r.pdnn_integrator,
+                                                   r.pdnn_accuracy) if r.enabled else None)
+        self.num_states = 8 + ctrl.num_states
+        self.evaluations = 0
+
+    # --- the pieces of the right-hand side -------------------------------------------------
+
+    def true_force(self, t: float) -> np.ndarray:
+        """F_h(t) [N] at the handle."""
+        return pulse_force(t, self._pulses)
+
+    def _base(self, t: float, frozen: tuple) -> np.ndarray:
+        """x_d* plus frozen deformations: rows value, d/dt, d²/dt² (3, 2)."""
+        out = self.desired.values(t)
+        for t0, t1, points in frozen:
+            if t0 <= t <= t1:
+                out += self._bezier.evaluate(points, t0, t1 - t0, t)
+        return out
+
+    def _points(self, v: np.ndarray, w: FlatWindow) -> np.ndarray:
+        """Bezier control points: the primal clipped to (21), the pinned points of (15) 0."""
+        n = self._nw
+        return np.clip(v[:, :n], w.lower[:, :n], w.upper[:, :n]) * self._free
+
+    def reference(self, t: float, w: FlatWindow) -> np.ndarray:
+        """[x_d; ẋ_d; ẍ_d] (3, 2): the reshaped reference, derivatives with moving points."""
+        out = self._base(t, w.frozen)
+        if w.active and w.t_i <= t <= w.t_f:
+            n = self._nw
+            v, vdot, vddot = w.trajectory.evaluate(t - w.t_i)
+            primal = v[:, :n]
+            moving = ((primal > w.lower[:, :n]) & (primal < w.upper[:, :n])) * self._free
+            out += self._bezier.evaluate_moving(self._points(v, w), moving * vdot[:, :n],
+                                                moving * vddot[:, :n], w.t_i, w.t_f - w.t_i, t)
+        return out
+
+    def _controller(self, y: np.ndarray, q_r, qdot_r, qddot_r, tau_e, f_dis):
+        """τ (43) and the controller's state derivative (44)-(48) and filters."""
+        sl, sh, x = self._sl, self._shapes, y[8:]
+        q, qd = y[:2], y[2:4]
+        z1, _, alpha1, alpha1dot, z2, csc2 = blf.tracking_terms(
+            q, qd, q_r, qdot_r, qddot_r, self._k_d, self._K1)
+        W = {k: x[sl[f"W_{k}"]].reshape(sh[f"W_{k}"]) for k in "DCGd"}
+        z_hat, v_f, u_f = x[sl["z_hat"]], x[sl["v_f"]], x[sl["u_f"]]
+        qdd_f = (qd - v_f) / self._T_f
+        ctrl = self._ctrl
+        S_DG = ctrl.lattice_DG.features(np.concatenate((q, qd, z1)))
+        S_C = ctrl.lattice_C.features(np.concatenate((q, qd, qdd_f, z1)))
+        M_hat = (S_DG @ W["D"]).reshape(_N, _N)          # (49)
+        C_hat = (S_C @ W["C"]).reshape(_N, _N)           # (50)
+        G_hat = S_DG @ W["G"]                            # (51)
+        f_hat = blf.observer_output(z_hat, qd, self._K_d) if self._observer else np.zeros(_N)
+        tau = blf.control_torque(z1, z2, csc2, self._K2, self._Kr, M_hat, C_hat, G_hat,
+                                 alpha1, alpha1dot, f_hat, tau_e, self._ctrl.config.sign_width)
+        tau_a = np.clip(tau, -self._limits, self._limits)
+        S_d = ctrl.lattice_d.features(np.concatenate((q, qd, tau_a)))
+        out = np.empty(ctrl.num_states)
+        g = self._gains
+        out[sl["W_D"]] = blf.adapt_D(S_DG, alpha1dot, z2, W["D"], *g["D"], self._W_ref["D"]
+                                     ).ravel()                                      # (45)
+        out[sl["W_C"]] = blf.adapt_C(S_C, alpha1, z2, W["C"], *g["C"], self._W_ref["C"]
+                                     ).ravel()                                      # (46)
+        out[sl["W_G"]] = blf.adapt_G(S_DG, z2, W["G"], *g["G"], self._W_ref["G"]
+                                     ).ravel()                                      # (47)
+        if self._observer:
+            residual = u_f - (M_hat @ qdd_f + C_hat @ qd + G_hat)
+            f_tilde = f_hat - (f_dis if self._oracle else residual)
+            out[sl["W_d"]] = blf.adapt_d(S_d, f_tilde, W["d"], self._K_d, *g["d"],
+                                         self._W_ref["d"]).ravel()                  # (48)
+            out[sl["z_hat"]] = blf.observer_derivative(z_hat, qd, S_d @ W["d"],
+                                                       self._K_d)                  # (44)
+        else:
+            out[sl["W_d"]] = 0.0
+            out[sl["z_hat"]] = 0.0
+        out[sl["v_f"]] = qdd_f
+        out[sl["u_f"]] = (tau_a + tau_e - u_f) / self._T_f
+        return tau_a, out
+
+    def rhs(self, t: float, y: np.ndarray, F_m: np.ndarray | None, w: FlatWindow
+            ) -> np.ndarray:
+        """ẏ at time t [s] for the held measured force F_m (None: ideal sensor, F_m = F_h)."""
+        self.evaluations += 1
+        F_h = self.true_force(t)
+        if F_m is None:
+            F_m = F_h
+        ref = self.reference(t, w)
+        x_r, xdot_r = y[4:6], y[6:8]
+        if self._impedance:
+            xddot_r = ref[2] + self._inv_m * (F_m - self._D * (xdot_r - ref[1])
+                                              - self._K * (x_r - ref[0]))           # (8)
+            q_r, qdot_r, qddot_r = self.kinematics.joint_reference(x_r, xdot_r, xddot_r)
+        else:
+            xddot_r = np.zeros(2)
+            q_r, qdot_r, qddot_r = self.kinematics.joint_reference(*ref)
+        q, qd = y[:2], y[2:4]
+        tau_e = self.kinematics.jacobian_transpose_times(q[0], q[1], F_m)
+        f_dis = disturbance_torque(t, self.scenario.disturbance)
+        tau_a, ctrl_dot = self._controller(y, q_r, qdot_r, qddot_r, tau_e, f_dis)
+        generalized = tau_a + self.kinematics.jacobian_transpose_times(q[0], q[1], F_h) - f_dis
+        out = np.empty(self.num_states)
+        out[:2] = qd
+        out[2:4] = self.dynamics.acceleration(q, qd, generalized)                   # (1)
+        if self._impedance:
+            out[4:6], out[6:8] = xdot_r, xddot_r
+        else:
+            out[4:8] = 0.0
+        out[8:] = ctrl_dot
+        return out
+
+    # --- events -----------------------------------------------------------------------------
+
+    def _latch(self, t: float, force: np.ndarray, w: FlatWindow) -> FlatWindow:
+        """The reshaper's check at t (``TrajectoryReshaper`` semantics, per-window mode)."""
+        cfg = self.scenario.reshaping
+        ended = w.active and t >= w.t_f - _EPS
+        pushing = float(np.linalg.norm(force)) > cfg.force_threshold
+        onset = cfg.latch_on == "onset"
+        may_latch = not w.active or ended or t - w.t_i >= cfg.relatch_interval - _EPS
+        if onset:
+            may_latch = may_latch and not w.pushing
+        fits = (cfg.past_end_policy == "run_past"
+                or t + cfg.window <= self.scenario.duration + _EPS)
+        if pushing and may_latch and fits:
+            return self._new_window(t, force, w, pushing if onset else False)
+        changes = {}
+        if onset and pushing != w.pushing:
+            changes["pushing"] = pushing
+        if ended:
+            changes["active"] = False
+        return dataclasses.replace(w, **changes) if changes else w
+
+    def _new_window(self, t: float, force: np.ndarray, old: FlatWindow, pushing: bool
+                    ) -> FlatWindow:
+        """Latches at t: the live deformation is frozen into the base, the segment sampled
+        from it, μ (23) and the bounds (22) set per axis, the network integrated."""
+        cfg, qp = self.scenario.reshaping, self._qp
+        frozen = tuple(piece for piece in old.frozen if piece[1] > t)
+        if old.active and t < old.t_f:
+            v_old = old.trajectory.evaluate(t - old.t_i)[0]
+            frozen += ((old.t_i, old.t_f, self._points(v_old, old)),)
+        x_d = np.array([self._base(tk, frozen)[0] for tk in t + self._offsets]).T
+        mu, lower, upper = (np.empty((2, self._nw + 4)) for _ in range(3))
+        for axis in range(2):
+            mu[axis] = qp.mu(force[axis])
+            lower[axis], upper[axis] = qp.bounds(x_d[axis], self._box[0][axis],
+                                                 self._box[1][axis])
+        trajectory = self.window_integrator.integrate(cfg.window, mu, lower, upper)
+        return FlatWindow(active=True, t_i=t, t_f=t + cfg.window, lower=lower, upper=upper,
+                          frozen=frozen, trajectory=trajectory, pushing=pushing)
+
+    def _noise(self, k: int, cache: dict) -> np.ndarray:
+        block, offset = divmod(k, 4096)
+        if block not in cache:
+            cache[block] = noise_samples(self.scenario.seed, block * 4096, 4096)
+        return self._std * cache[block][offset]
+
+    def event_times(self, end: float) -> np.ndarray:
+        """Sensor samples (k / rate) and reshaper checks (j · check_period) in [0, end], as
+        Drake's periodic events compute them (offset 0 + k · period)."""
+        times = [np.arange(math.floor(end / 0.01 + 1e-9) + 1) * 0.01]  # log samples
+        if self._sensor:
+            period = 1.0 / self._rate
+            times.append(np.arange(math.floor(end / period + 1e-9) + 1) * period)
+        if self._reshaping:
+            period = self.scenario.reshaping.check_period
+            times.append(np.arange(math.floor(end / period + 1e-9) + 1) * period)
+        out = np.unique(np.concatenate([*times, [end]]))
+        return out[out <= end]
+
+    def initial_state(self) -> np.ndarray:
+        """y(0): the plant at rest on Ω⁻¹(x_d*(0)) + the initial error, the impedance model
+        at x_d*(0), the controller as its initialization event sets it (ẑ = K_d q̇(0),
+        v_f = q̇(0), torque filter τ_a(0) + τ_e(0), with F_m(0) = 0 for a sampled sensor)."""
+        sc = self.scenario
+        x0 = self.desired.values(0.0)[0]
+        y = np.zeros(self.num_states)
+        y[:2] = self.kinematics.inverse(x0) + np.asarray(sc.initial_joint_error)
+        y[4:6] = x0
+        y[8:] = self._ctrl.initial_state
+        sl = self._sl
+        y[8:][sl["z_hat"]] = self._K_d * y[2:4]
+        y[8:][sl["v_f"]] = y[2:4]
+        F_m = np.zeros(2) if self._sensor else self.true_force(0.0)
+        ref = self.reference(0.0, FlatWindow())
+        xddot_r = ref[2] + self._inv_m * (F_m - self._D * (y[6:8] - ref[1])
+                                          - self._K * (y[4:6] - ref[0]))
+        if not self._impedance:
+            xddot_r = ref[2]
+        q_r, qdot_r, qddot_r = self.kinematics.joint_reference(y[4:6], y[6:8], xddot_r)
+        tau_e = self.kinematics.jacobian_transpose_times(y[0], y[1], F_m)
+        tau_a, _ = self._controller(y, q_r, qdot_r, qddot_r, tau_e,
+                                    disturbance_torque(0.0, sc.disturbance))
+        y[8:][sl["u_f"]] = tau_a + tau_e
+        return y
+
+    # --- the run ----------------------------------------------------------------------------
+
+    def simulate(self, method: str = "RK45", rtol: float = 1e-4, atol: float = 1e-4,
+                 duration: float | None = None, progress=None, wall_cap: float | None = None
+                 ) -> FlatRun:
+        """Integrates to ``duration`` [s] (default the scenario's) piecewise between event
+        instants with ``solve_ivp(method, rtol, atol)``; q sampled every 0.01 s (the
+        diagram's log period). ``wall_cap`` [s] stops early (``stats['reached_t']``).
+
+        Raises RuntimeError naming t and z1 if ‖z1‖ >= k_d (z1 = q − Ω⁻¹(x_r)).
+        """
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+        end = self.scenario.duration if duration is None else float(duration)
+        events = self.event_times(end)
+        sample_period = 1.0 / self._rate if self._sensor else None
+        check_period = self.scenario.reshaping.check_period
+        y = self.initial_state()
+        window = FlatWindow()
+        y_s = np.zeros(2)
+        F_m = np.zeros(2) if self._sensor else None
+        noise: dict = {}
+        t_out, q_out, latches = [], [], []
+        peak = 0.0
+        steps = nfev = njev = nlu = 0
+        h = None
+        self.evaluations = 0
+        start = time.perf_counter()
+        reached = 0.0
+        for k, t in enumerate(events):
+            t = float(t)
+            if k > 0:
+                t0 = float(events[k - 1])
+                sol = scipy.integrate.solve_ivp(
+                    self.rhs, (t0, t), y, method=method, rtol=rtol, atol=atol,
+                    args=(F_m, window), first_step=None if h is None else min(h, t - t0))
+                if sol.status != 0:
+                    raise RuntimeError(f"solve_ivp ({method}) failed on [{t0}, {t}]: "
+                                       f"{sol.message}")
+                y = sol.y[:, -1]
+                steps += len(sol.t) - 1
+                nfev, njev, nlu = nfev + sol.nfev, njev + sol.njev, nlu + sol.nlu
+                if len(sol.t) > 1:
+                    h = float(np.max(np.diff(sol.t)))
+            reached = t
+            # Barrier, as simulate's monitor: z1 = q − Ω⁻¹(x_r).
+            z1 = y[:2] - self.kinematics.inverse(y[4:6])
+            ratio = blf.barrier_ratio(z1, self._k_d)
+            peak = max(peak, ratio * self._k_d)
+            if not ratio < 1.0:
+                raise RuntimeError(f"flat ODE: barrier violated at t = {t:.6f} s: z1 = {z1}")
+            if abs(t / 0.01 - round(t / 0.01)) < 1e-6:
+                t_out.append(t)
+                q_out.append(y[:2].copy())
+            # Events at t: the reshaper's check (unrestricted update), then the sensor's
+            # sample (discrete update), as Drake orders them.
+            if self._reshaping and _on_grid(t, check_period):
+                before = window.t_i
+                window = self._latch(t, F_m if F_m is not None else self.true_force(t),
+                                     window)
+                if window.t_i != before:
+                    latches.append(t)
+            if self._sensor and _on_grid(t, sample_period):
+                j = round(t * self._rate)
+                u = self.true_force(t) + self._bias + self._noise(j, noise)
+                y_s = self._a * y_s + (1.0 - self._a) * u
+                F_m = deadband(y_s, self._width)
+            if progress is not None:
+                progress.value = t
+            if wall_cap is not None and time.perf_counter() - start > wall_cap:
+                break
+        wall = time.perf_counter() - start
+        stats = dict(method=method, rtol=rtol, atol=atol, wall_s=wall, reached_t=reached,
+                     sim_time_s=end, pieces=len(events) - 1, steps=steps, nfev=nfev,
+                     njev=njev, nlu=nlu, rhs_evaluations=self.evaluations,
+                     continuous_states=self.num_states,
+                     real_time_factor=reached / wall if wall > 0 else None)
+        return FlatRun(t=np.array(t_out), q=np.array(q_out), latch_times=latches,
+                       max_z1_norm=peak, stats=stats)
+
+
+def _on_grid(t: float, period: float) -> bool:
+    """Whether t is one of the instants k · period (k integer, as Drake computes them)."""
+    k = round(t / period)
+    return abs(k * period - t) <= 1e-12 * max(1.0, t)
