@@ -220,7 +220,7 @@ def main(argv=None) -> int:
         results["B1"] = bm.closed_loop(
             overrides=args.set, duration=5.0 if args.quick else None, reference_accuracy=1e-7,
             flat_methods=bm.FLAT_METHODS if "B6" in which else (),
-            flat_cap=60.0 if args.quick else 300.0)
+            flat_cap=60.0)
         _print_b1(results["B1"])
         if "B6" in results["B1"]:
             results["B6"] = results["B1"].pop("B6")
