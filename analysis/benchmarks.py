@@ -113,10 +113,10 @@ def _print_b3(b3):
     budget = b3["window_budget_ms"]
     print(f"  per-window network integration (WindowIntegrator, both axes, {b3['window_s']} s "
           f"window; budget {budget['budget']:.0f} ms, aim {budget['aim']:.0f} ms):")
-    print(f"  {'integrator':16s} {'ms':>8s} {'steps':>6s} {'evals':>6s} {'gap@T_s':>9s} "
+    print(f"  {'integrator':20s} {'ms':>8s} {'steps':>6s} {'evals':>6s} {'gap@T_s':>9s} "
           f"{'final gap':>9s} {'2 % at s':>9s}")
     for r in b3.get("window_rows", []):
-        print(f"  {r['integrator'] + ' ' + format(r['accuracy'], 'g'):16s} {r['ms']:8.1f} "
+        print(f"  {r['integrator'] + ' ' + format(r['accuracy'], 'g'):20s} {r['ms']:8.1f} "
               f"{r['steps']:6d} {r['evaluations']:6d} {r['gap_at_settling_time']:9.2e} "
               f"{r['final_gap']:9.1e} {r['settled_2pct_at_s']:9.4f}")
 
@@ -172,17 +172,20 @@ def _print_b5(b5, b1=None):
 
 def _print_b6(b6):
     print(f"\nB6 the flat ODE peer (drake_exo.flat_closed_loop; scipy solve_ivp, rtol = atol = "
-          f"{b6['tolerance']:g}, restarted at every event instant)")
-    print(f"  {'method':7s} {'wall s':>8s} {'RTF':>6s} {'reached':>8s} {'steps':>7s} "
+          f"{b6['tolerance']:g}; pieces: restarted at every event instant, through: one call "
+          f"through the precomputed inputs)")
+    print(f"  {'variant':22s} {'wall s':>8s} {'RTF':>6s} {'reached':>8s} {'steps':>7s} "
           f"{'evals':>8s} {'jacs':>5s} {'µs/eval':>8s} {'max|Δq| vs diagram':>19s} "
           f"{'latches':>8s} {'RSS MB':>7s}")
     for r in b6["rows"]:
+        name = f"{r['method']} {r['mode']}" + (" sparse J" if r["sparse_jacobian"] else "")
         if r["status"] != "ok":
-            print(f"  {r['method']:7s} {r['status']} {r.get('error', '')}")
+            print(f"  {name:22s} {r['status']} (cap {_fmt(r.get('cap_s'))} s; reached t = "
+                  f"{_fmt(r.get('reached_t'))} s) {r.get('error', '')}")
             continue
         d = r.get("vs_diagram") or {}
-        print(f"  {r['method']:7s} {r['wall_s']:8.2f} {r['real_time_factor']:6.2f} "
-              f"{r['reached_t']:8.2f} {r['steps']:7d} {r['rhs_evaluations']:8d} "
+        print(f"  {name:22s} {r['wall_s']:8.2f} {r['real_time_factor']:6.2f} "
+              f"{r['reached_t']:8.2f} {_fmt(r['steps'], 'd'):>7s} {r['rhs_evaluations']:8d} "
               f"{r['njev']:5d} {_fmt(r['us_per_evaluation'], '.0f'):>8s} "
               f"{_fmt(d.get('q_max_difference'), '.2e'):>19s} "
               f"{'same' if r.get('same_latches') else 'differ':>8s} {r['peak_rss_mb']:7.0f}")

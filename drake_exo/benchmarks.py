@@ -330,12 +330,17 @@ def closed_loop(scenario=None, overrides=(), duration=None, reference_accuracy=1
 
 # --- B6 --------------------------------------------------------------------------------------
 
-#: scipy methods of B6 (``drake_exo.flat_closed_loop``).
-FLAT_METHODS = ("RK45", "LSODA", "BDF")
+#: B6's variants of the flat ODE (``drake_exo.flat_closed_loop``): (scipy method, event
+#: handling mode, sparse Jacobian for BDF). "pieces" restarts solve_ivp at every event
+#: instant; "through" integrates once through the (precomputed) discontinuous inputs.
+FLAT_METHODS = (("RK45", "pieces", False), ("LSODA", "pieces", False),
+                ("BDF", "pieces", False), ("RK45", "through", False),
+                ("LSODA", "through", False), ("BDF", "through", True))
 
 
 def flat_run(progress=None, scenario=None, overrides=(), method="RK45", rtol=1e-4,
-             atol=1e-4, duration=None, wall_cap=None) -> dict:
+             atol=1e-4, duration=None, wall_cap=None, mode="pieces",
+             sparse_jacobian=False) -> dict:
     """One run of the flat ODE (``FlatClosedLoop.simulate``; child process body)."""
     from drake_exo.flat_closed_loop import FlatClosedLoop
 
@@ -344,7 +349,8 @@ def flat_run(progress=None, scenario=None, overrides=(), method="RK45", rtol=1e-
     flat = FlatClosedLoop(sc)
     build = time.perf_counter() - start
     result = flat.simulate(method, rtol=rtol, atol=atol, duration=duration,
-                           progress=progress, wall_cap=wall_cap)
+                           progress=progress, wall_cap=wall_cap, mode=mode,
+                           sparse_jacobian=sparse_jacobian)
     st = result.stats
     evals = st["rhs_evaluations"]
     return dict(stats=st, wall_s=st["wall_s"], build_s=build,
@@ -364,20 +370,26 @@ def _same_latches(flat: dict, diagram: dict) -> bool:
 def flat_peer(diagram_run: dict, reference_run: dict | None, scenario=None, overrides=(),
               duration=None, methods=FLAT_METHODS, tolerance=1e-4, tight_tolerance=1e-9,
               cap=None, timeout=None) -> dict:
-    """B6: the flat ODE per scipy method at rtol = atol = ``tolerance`` (the diagram's
-    accuracy), wall time and max |q_diagram − q_flat|; and the wiring cross-check: a flat
+    """B6: the flat ODE per variant of ``methods`` (``FLAT_METHODS``) at rtol = atol =
+    ``tolerance`` (the diagram's accuracy), wall time and max |q_diagram − q_flat|; and the
+    wiring cross-check: a flat
     RK45 run at ``tight_tolerance`` against the diagram's tight reference run (B1's, accuracy
     1e-7), where integration error no longer hides a wiring difference. ``cap`` [s] stops a
-    method's run early (reported with the time it reached; B6's BDF restarts at every 5 ms
-    piece with a fresh finite-difference Jacobian of 1,550 evaluations). Ratio of the
-    diagram's wall time to the best complete method's."""
+    variant's run early (reported with the time it reached: BDF in "pieces" restarts at
+    every 5 ms piece with a fresh finite-difference Jacobian of 1,550 evaluations). Ratio of
+    the diagram's wall time to the best complete variant's."""
     rows = []
     have_diagram = diagram_run.get("status") == "ok"
-    for method in methods:
-        r = run_isolated(flat_run, timeout, scenario=scenario, overrides=list(overrides),
-                         method=method, rtol=tolerance, atol=tolerance, duration=duration,
-                         wall_cap=cap)
-        row = dict(method=method, tolerance=tolerance, status=r.get("status"))
+    for method, mode, sparse in methods:
+        # "pieces" stops itself at the cap (and reports how far it got); "through" is one
+        # solve_ivp call, stopped by the child's timeout (with the time it reached).
+        r = run_isolated(flat_run, cap if mode == "through" else timeout, scenario=scenario,
+                         overrides=list(overrides), method=method, rtol=tolerance,
+                         atol=tolerance, duration=duration,
+                         wall_cap=cap if mode == "pieces" else None, mode=mode,
+                         sparse_jacobian=sparse)
+        row = dict(method=method, mode=mode, sparse_jacobian=sparse, tolerance=tolerance,
+                   status=r.get("status"))
         if r.get("status") == "ok":
             row.update({k: r[k] for k in ("wall_s", "build_s", "real_time_factor", "complete",
                                           "us_per_evaluation", "max_z1_norm", "peak_rss_mb")})
@@ -388,13 +400,14 @@ def flat_peer(diagram_run: dict, reference_run: dict | None, scenario=None, over
                 row["vs_diagram"] = q_difference(diagram_run, r)
                 row["same_latches"] = _same_latches(r, diagram_run)
         else:
-            row.update(error=r.get("error"), reached_t=r.get("reached_t"))
+            row.update(error=r.get("error"), reached_t=r.get("reached_t"),
+                       cap_s=cap if mode == "through" else timeout)
         rows.append(row)
     out = dict(rows=rows, tolerance=tolerance)
     complete = [row for row in rows if row.get("complete")]
     if have_diagram and complete:
         best = min(complete, key=lambda row: row["wall_s"])
-        out.update(best_method=best["method"], best_wall_s=best["wall_s"],
+        out.update(best_method=f"{best['method']} ({best['mode']})", best_wall_s=best["wall_s"],
                    diagram_wall_s=diagram_run["wall_s"],
                    diagram_to_best_flat_wall_ratio=diagram_run["wall_s"] / best["wall_s"])
     if tight_tolerance:

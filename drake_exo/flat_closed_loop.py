@@ -20,11 +20,20 @@ numpy vector and one right-hand side built from the pure-function layer,
 - force sensor: sampled (``force_sensor``: y_k = a y_{k−1} + (1 − a)(F_h(t_k) + bias + n_k),
   F_m = deadband(y_k) held), or ideal (F_m = F_h).
 
-The sensor samples and the reshaper's checks are discrete events, so the ODE is integrated
-piecewise between event instants (``solve_ivp`` restarted at each, as a researcher would),
-and at an instant the reshaper's check runs before the sensor's sample, as Drake orders an
-unrestricted update before a discrete one. The initial step of each piece is the previous
-piece's largest step.
+The sensor samples and the reshaper's checks are discrete events. Two ways to integrate
+(``simulate(mode=...)``):
+
+- "pieces" (default, exact): piecewise between event instants, ``solve_ivp`` restarted at
+  each (the initial step of a piece is the previous piece's largest step); at an instant the
+  reshaper's check runs before the sensor's sample, as Drake orders an unrestricted update
+  before a discrete one.
+- "through": the force depends on time only, so F_m and the windows are computed first and
+  one ``solve_ivp`` call integrates through their discontinuities, left to error control
+  (what a researcher who does not restart would write; less accurate at the same tolerance).
+
+BDF's Newton matrix can be factored sparse (``jacobian_sparsity``: 223k structural nonzeros
+of 2.4M, dense rows for q̈, Ŵ_d, ẑ and the torque filter); its finite-difference Jacobian
+still costs one evaluation per state (no two weight columns are structurally disjoint).
 
 Supported: ``human_force.kind`` "pulses" or "none", a sampled or disabled sensor,
 ``reshaping.pdnn_integration: per_window``; anything else raises ValueError.
@@ -52,10 +61,12 @@ from drake_exo.pdnn_network import PdnnTrajectory, WindowIntegrator
 from drake_exo.reshaping_qp import BezierBasis, ScaledReshapingQp
 from drake_exo.scenario import Scenario
 
-__all__ = ["METHODS", "FlatClosedLoop", "FlatRun", "FlatWindow"]
+__all__ = ["METHODS", "MODES", "FlatClosedLoop", "FlatRun", "FlatWindow"]
 
 #: scipy methods B6 runs.
 METHODS = ("RK45", "BDF", "LSODA")
+#: How the discrete events are handled (``FlatClosedLoop.simulate``).
+MODES = ("pieces", "through")
 _EPS = 1e-9
 _N = 2
 
@@ -353,32 +364,99 @@ class FlatClosedLoop:
 
     # --- the run ----------------------------------------------------------------------------
 
+    def jacobian_sparsity(self):
+        """The structural nonzeros of ∂ẏ/∂y (scipy.sparse, for BDF's ``jac_sparsity``).
+
+        Dense rows: q̈ (τ depends on every weight), Ŵ_d and ẑ (through τ_a in S_d and the
+        residual), the torque filter (τ_a). The rows of Ŵ_D, Ŵ_C, Ŵ_G depend on the plant and
+        impedance states (z2, α1, α̇1, features), the q̇ filter (q̈_f in S_C) and themselves.
+        """
+        import scipy.sparse
+
+        n, sl = self.num_states, self._sl
+        rows, cols = [], []
+
+        def add(r, c):
+            r, c = np.asarray(r), np.asarray(c)
+            rr, cc = np.meshgrid(r, c, indexing="ij")
+            rows.append(rr.ravel())
+            cols.append(cc.ravel())
+
+        every = np.arange(n)
+        add([0, 1], [2, 3])
+        add([2, 3], every)
+        add([4, 5], [6, 7])
+        add([6, 7], np.arange(4, 8))
+        v_f = 8 + np.arange(sl["v_f"].start, sl["v_f"].stop)
+        for name in ("W_D", "W_C", "W_G"):
+            block = 8 + np.arange(sl[name].start, sl[name].stop)
+            local = np.r_[np.arange(8), v_f]
+            add(block, local)
+            rows.append(block)
+            cols.append(block)
+        for name in ("W_d", "z_hat", "u_f"):
+            add(8 + np.arange(sl[name].start, sl[name].stop), every)
+        add(v_f, np.r_[2, 3, v_f])
+        r, c = np.concatenate(rows), np.concatenate(cols)
+        return scipy.sparse.csc_matrix((np.ones(r.size), (r, c)), shape=(n, n))
+
+    def _handle_events(self, t: float, ev: _EventState) -> None:
+        """The discrete events at t: the reshaper's check (an unrestricted update), then the
+        sensor's sample (a discrete update), in Drake's order."""
+        if self._reshaping and _on_grid(t, self.scenario.reshaping.check_period):
+            before = ev.window.t_i
+            ev.window = self._latch(t, ev.F_m if ev.F_m is not None else self.true_force(t),
+                                    ev.window)
+            if ev.window.t_i != before:
+                ev.latches.append(t)
+        if self._sensor and _on_grid(t, 1.0 / self._rate):
+            j = round(t * self._rate)
+            u = self.true_force(t) + self._bias + self._noise(j, ev.noise)
+            ev.y_s = self._a * ev.y_s + (1.0 - self._a) * u
+            ev.F_m = deadband(ev.y_s, self._width)
+
+    def _check_barrier(self, t: float, y: np.ndarray) -> float:
+        """‖z1‖ with z1 = q − Ω⁻¹(x_r), as ``simulate``'s monitor; raises if >= k_d."""
+        z1 = y[:2] - self.kinematics.inverse(y[4:6])
+        ratio = blf.barrier_ratio(z1, self._k_d)
+        if not ratio < 1.0:
+            raise RuntimeError(f"flat ODE: barrier violated at t = {t:.6f} s: z1 = {z1}")
+        return ratio * self._k_d
+
     def simulate(self, method: str = "RK45", rtol: float = 1e-4, atol: float = 1e-4,
-                 duration: float | None = None, progress=None, wall_cap: float | None = None
-                 ) -> FlatRun:
-        """Integrates to ``duration`` [s] (default the scenario's) piecewise between event
-        instants with ``solve_ivp(method, rtol, atol)``; q sampled every 0.01 s (the
-        diagram's log period). ``wall_cap`` [s] stops early (``stats['reached_t']``).
+                 duration: float | None = None, progress=None, wall_cap: float | None = None,
+                 mode: str = "pieces", sparse_jacobian: bool = False) -> FlatRun:
+        """Integrates to ``duration`` [s] (default the scenario's) with
+        ``solve_ivp(method, rtol, atol)``; q sampled every 0.01 s (the diagram's log period).
+
+        ``mode`` "pieces": restarted at every event instant, the events handled between
+        pieces (``wall_cap`` [s] stops early, ``stats['reached_t']``). "through": the force
+        depends on time only, so the sensor's samples and the reshaper's windows are computed
+        first, and one ``solve_ivp`` call integrates through their discontinuities, left to
+        its error control (``wall_cap`` ignored). ``sparse_jacobian`` (BDF): pass
+        ``jacobian_sparsity`` to scipy, which then factors the Newton matrix as sparse.
 
         Raises RuntimeError naming t and z1 if ‖z1‖ >= k_d (z1 = q − Ω⁻¹(x_r)).
         """
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         end = self.scenario.duration if duration is None else float(duration)
         events = self.event_times(end)
-        sample_period = 1.0 / self._rate if self._sensor else None
-        check_period = self.scenario.reshaping.check_period
+        options = dict(jac_sparsity=self.jacobian_sparsity()) if (
+            sparse_jacobian and method == "BDF") else {}
+        self.evaluations = 0
+        start = time.perf_counter()
+        if mode == "through":
+            return self._simulate_through(method, rtol, atol, end, events, progress, start,
+                                          options)
         y = self.initial_state()
-        window = FlatWindow()
-        y_s = np.zeros(2)
-        F_m = np.zeros(2) if self._sensor else None
-        noise: dict = {}
-        t_out, q_out, latches = [], [], []
+        ev = _EventState(self._sensor)
+        t_out, q_out = [], []
         peak = 0.0
         steps = nfev = njev = nlu = 0
         h = None
-        self.evaluations = 0
-        start = time.perf_counter()
         reached = 0.0
         for k, t in enumerate(events):
             t = float(t)
@@ -386,7 +464,8 @@ class FlatClosedLoop:
                 t0 = float(events[k - 1])
                 sol = scipy.integrate.solve_ivp(
                     self.rhs, (t0, t), y, method=method, rtol=rtol, atol=atol,
-                    args=(F_m, window), first_step=None if h is None else min(h, t - t0))
+                    args=(ev.F_m, ev.window), first_step=None if h is None else min(h, t - t0),
+                    **options)
                 if sol.status != 0:
                     raise RuntimeError(f"solve_ivp ({method}) failed on [{t0}, {t}]: "
                                        f"{sol.message}")
@@ -396,40 +475,71 @@ class FlatClosedLoop:
                 if len(sol.t) > 1:
                     h = float(np.max(np.diff(sol.t)))
             reached = t
-            # Barrier, as simulate's monitor: z1 = q − Ω⁻¹(x_r).
-            z1 = y[:2] - self.kinematics.inverse(y[4:6])
-            ratio = blf.barrier_ratio(z1, self._k_d)
-            peak = max(peak, ratio * self._k_d)
-            if not ratio < 1.0:
-                raise RuntimeError(f"flat ODE: barrier violated at t = {t:.6f} s: z1 = {z1}")
-            if abs(t / 0.01 - round(t / 0.01)) < 1e-6:
+            peak = max(peak, self._check_barrier(t, y))
+            if _on_grid(t, 0.01):
                 t_out.append(t)
                 q_out.append(y[:2].copy())
-            # Events at t: the reshaper's check (unrestricted update), then the sensor's
-            # sample (discrete update), as Drake orders them.
-            if self._reshaping and _on_grid(t, check_period):
-                before = window.t_i
-                window = self._latch(t, F_m if F_m is not None else self.true_force(t),
-                                     window)
-                if window.t_i != before:
-                    latches.append(t)
-            if self._sensor and _on_grid(t, sample_period):
-                j = round(t * self._rate)
-                u = self.true_force(t) + self._bias + self._noise(j, noise)
-                y_s = self._a * y_s + (1.0 - self._a) * u
-                F_m = deadband(y_s, self._width)
+            self._handle_events(t, ev)
             if progress is not None:
                 progress.value = t
             if wall_cap is not None and time.perf_counter() - start > wall_cap:
                 break
         wall = time.perf_counter() - start
-        stats = dict(method=method, rtol=rtol, atol=atol, wall_s=wall, reached_t=reached,
-                     sim_time_s=end, pieces=len(events) - 1, steps=steps, nfev=nfev,
-                     njev=njev, nlu=nlu, rhs_evaluations=self.evaluations,
+        stats = dict(method=method, mode=mode, sparse_jacobian=bool(options), rtol=rtol,
+                     atol=atol, wall_s=wall,
+                     reached_t=reached, sim_time_s=end, pieces=len(events) - 1, steps=steps,
+                     nfev=nfev, njev=njev, nlu=nlu, rhs_evaluations=self.evaluations,
                      continuous_states=self.num_states,
                      real_time_factor=reached / wall if wall > 0 else None)
-        return FlatRun(t=np.array(t_out), q=np.array(q_out), latch_times=latches,
+        return FlatRun(t=np.array(t_out), q=np.array(q_out), latch_times=ev.latches,
                        max_z1_norm=peak, stats=stats)
+
+    def _simulate_through(self, method, rtol, atol, end, events, progress, start, options
+                          ) -> FlatRun:
+        # The inputs first: F_m and the window after the events at each instant (the force
+        # does not depend on the arm's state, so neither do they).
+        ev = _EventState(self._sensor)
+        times, held, windows = [], [], []
+        for t in events:
+            self._handle_events(float(t), ev)
+            times.append(float(t))
+            held.append(ev.F_m)
+            windows.append(ev.window)
+        times = np.array(times)
+
+        def rhs(t, y):
+            k = max(int(np.searchsorted(times, t, side="right")) - 1, 0)
+            if progress is not None and self.evaluations % 200 == 0:
+                progress.value = t
+            return self.rhs(t, y, held[k], windows[k])
+
+        grid = events[[_on_grid(float(t), 0.01) for t in events]]
+        sol = scipy.integrate.solve_ivp(rhs, (0.0, end), self.initial_state(), method=method,
+                                        rtol=rtol, atol=atol, t_eval=grid, **options)
+        if sol.status != 0:
+            raise RuntimeError(f"solve_ivp ({method}) failed: {sol.message}")
+        peak = max(self._check_barrier(float(t), y) for t, y in zip(sol.t, sol.y.T,
+                                                                     strict=True))
+        wall = time.perf_counter() - start
+        stats = dict(method=method, mode="through", sparse_jacobian=bool(options), rtol=rtol,
+                     atol=atol, wall_s=wall,
+                     reached_t=end, sim_time_s=end, pieces=1, steps=None, nfev=sol.nfev,
+                     njev=sol.njev, nlu=sol.nlu, rhs_evaluations=self.evaluations,
+                     continuous_states=self.num_states, real_time_factor=end / wall)
+        return FlatRun(t=sol.t, q=sol.y[:2].T.copy(), latch_times=ev.latches,
+                       max_z1_norm=peak, stats=stats)
+
+
+class _EventState:
+    """The discrete state of the flat run: the reshaper's window, the sensor's filter
+    y_k and held F_m, the noise blocks, the latch times."""
+
+    def __init__(self, sensor: bool):
+        self.window = FlatWindow()
+        self.y_s = np.zeros(2)
+        self.F_m = np.zeros(2) if sensor else None
+        self.noise: dict = {}
+        self.latches: list[float] = []
 
 
 def _on_grid(t: float, period: float) -> bool:

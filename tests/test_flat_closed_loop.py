@@ -6,7 +6,7 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_exo.exoskeleton import AddExoskeletonPlant
-from drake_exo.flat_closed_loop import FlatClosedLoop
+from drake_exo.flat_closed_loop import FlatClosedLoop, FlatWindow
 from drake_exo.kinematics import ArmDynamics
 from drake_exo.results import latch_times
 from drake_exo.scenario import load_scenario
@@ -69,3 +69,33 @@ def test_flat_ode_rejects_what_it_does_not_model():
     scenario = load_scenario(None, ["reshaping.pdnn_integration=inline"])
     with pytest.raises(ValueError, match="pdnn_integration"):
         FlatClosedLoop(scenario)
+
+
+def test_integrating_through_the_events_stays_close_to_the_exact_pieces(runs):
+    _, pieces = runs
+    flat = FlatClosedLoop(load_scenario(None, [PUSH]))
+    through = flat.simulate("RK45", rtol=1e-7, atol=1e-7, duration=HORIZON, mode="through")
+    assert through.latch_times == pieces.latch_times
+    assert np.allclose(through.t, pieces.t, atol=1e-12)
+    # The held force jumps at every 5 ms sample; error control alone resolves the jumps.
+    assert np.max(np.abs(through.q - pieces.q)) < 1e-5
+
+
+def test_jacobian_sparsity_holds_every_finite_difference_nonzero():
+    flat = FlatClosedLoop(load_scenario(None, [PUSH]))
+    pattern = flat.jacobian_sparsity().tocsc()
+    rng = np.random.default_rng(5)
+    y = flat.initial_state()
+    y[2:4] = [0.3, -0.2]
+    y[8:] += 1e-3 * rng.standard_normal(y.size - 8)
+    # A live window (latched at 0.2 s by a 6 N push), so the reference moves too.
+    force, window = np.array([3.0, 1.0]), flat._latch(0.2, np.array([6.0, 0.0]), FlatWindow())
+    assert window.active
+    f0 = flat.rhs(0.25, y, force, window)
+    for j in rng.choice(y.size, 120, replace=False):
+        e = y.copy()
+        e[j] += 1e-6
+        column = flat.rhs(0.25, e, force, window) - f0
+        outside = np.flatnonzero(np.abs(column) > 1e-12)
+        assert not set(outside) - set(pattern[:, j].indices), j
+    assert pattern.nnz < 0.1 * y.size**2
