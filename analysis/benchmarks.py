@@ -46,6 +46,9 @@ def _print_b1(b1):
         return
     print(f"  {'':14s} {'wall s':>8s} {'RTF':>7s} {'steps':>8s} {'deriv evals':>12s} "
           f"{'µs/eval':>8s} {'peak RSS MB':>12s}")
+    if run.get("cpu_with_build_s"):
+        print(f"  (closed loop CPU / wall with build: {run['cpu_with_build_s']:.1f} / "
+              f"{run['wall_with_build_s']:.1f} s)")
     for name, r in (("closed loop", run), ("floor", floor)):
         if r.get("status") == "ok":
             evals = r["stats"]["derivative_evaluations"]
@@ -153,20 +156,27 @@ def _print_b5(b5, b1=None):
         print(f"  (b) RK3 step without events (max step {o['max_step_size']:g} s): "
               f"{o['us_per_step']:.0f} µs/step, {1e3 * o['us_per_state_step']:.0f} ns per "
               f"state per step")
+    re = b5.get("real_events", {})
+    if re.get("status") == "ok":
+        print(f"  (a') the same with the real human force, sensor and reshaper (their Python "
+              f"events, {re['windows']} windows' network integrations): {re['steps']} steps, "
+              f"{re['wall_s']:.2f} s wall ({re['cpu_s']:.2f} s CPU; (a) {e['cpu_s']:.2f} s CPU)")
     if c.get("status") == "ok":
         print(f"  (c) one full derivative evaluation at t = {c['at_t']} s (window live: "
               f"{c['window_active']}): {c['us_per_evaluation']:.0f} µs; controller's τ with "
               f"its inputs {c['us_controller_tau']:.0f} µs, reshaper's desired "
-              f"{c['us_reshaper_desired']:.0f} µs")
+              f"{c['us_reshaper_desired']:.0f} µs; simulate's barrier monitor "
+              f"{c['us_monitor']:.0f} µs per step; one publish of the 16 loggers "
+              f"{c['us_publish']:.0f} µs per 0.01 s")
     cl = b5.get("closed_loop")
     if cl:
         parts = cl["model_parts_s"]
         print(f"  closed loop (B1): {cl['steps']} steps = {cl['event_forced_steps']} "
               f"event-forced + {cl['error_control_steps']} by error control; "
               f"{cl['evaluations_per_step']:.2f} evaluations per step; {cl['windows']} windows")
-        print(f"      model: steps × (b) {parts['cpp_steps_s']:.2f} s + evaluations × (c) "
-              f"{parts['evaluations_s']:.2f} s + windows × B3 {parts['windows_s']:.2f} s = "
-              f"{cl['model_s']:.2f} s against {cl['wall_s']:.2f} s measured; "
+        print("      model: " + " + ".join(f"{k[:-2]} {v:.2f} s" for k, v in parts.items())
+              + f" = {cl['model_s']:.2f} s against {cl['wall_s']:.2f} s wall "
+              f"(≈ {_fmt(cl['cpu_s'], '.2f')} s CPU) measured; "
               f"{cl['wall_to_floor']:.1f}× the floor (a)")
 
 
@@ -176,7 +186,7 @@ def _print_b6(b6):
           f"through the precomputed inputs)")
     print(f"  {'variant':22s} {'wall s':>8s} {'RTF':>6s} {'reached':>8s} {'steps':>7s} "
           f"{'evals':>8s} {'jacs':>5s} {'µs/eval':>8s} {'max|Δq| vs diagram':>19s} "
-          f"{'latches':>8s} {'RSS MB':>7s}")
+          f"{'own error':>10s} {'latches':>8s} {'RSS MB':>7s}")
     for r in b6["rows"]:
         name = f"{r['method']} {r['mode']}" + (" sparse J" if r["sparse_jacobian"] else "")
         if r["status"] != "ok":
@@ -188,10 +198,13 @@ def _print_b6(b6):
               f"{r['reached_t']:8.2f} {_fmt(r['steps'], 'd'):>7s} {r['rhs_evaluations']:8d} "
               f"{r['njev']:5d} {_fmt(r['us_per_evaluation'], '.0f'):>8s} "
               f"{_fmt(d.get('q_max_difference'), '.2e'):>19s} "
+              f"{_fmt((r.get('vs_flat_tight') or {}).get('q_max_difference'), '.2e'):>10s} "
               f"{'same' if r.get('same_latches') else 'differ':>8s} {r['peak_rss_mb']:7.0f}")
+    print("  (own error: max |Δq| against the flat ODE at the cross-check's tight tolerance)")
     if "diagram_to_best_flat_wall_ratio" in b6:
         print(f"  diagram wall / best flat ({b6['best_method']}): {b6['diagram_wall_s']:.2f} / "
-              f"{b6['best_wall_s']:.2f} s = {b6['diagram_to_best_flat_wall_ratio']:.2f}")
+              f"{b6['best_wall_s']:.2f} s = {b6['diagram_to_best_flat_wall_ratio']:.2f} "
+              f"(CPU ratio {b6['diagram_to_best_flat_cpu_ratio']:.2f})")
     x = b6.get("cross_check")
     if x and x.get("status") == "ok" and "vs_diagram_reference" in x:
         ref = x["vs_diagram_reference"]

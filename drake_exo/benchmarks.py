@@ -169,9 +169,9 @@ def _sim_run(progress, scenario, overrides, integrator, accuracy, duration):
     from drake_exo.simulation import simulate
 
     sc = _load(scenario, overrides)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     result = simulate(sc, integrator=integrator, accuracy=accuracy, duration=duration)
-    wall_total = time.perf_counter() - start
+    wall_total, cpu_total = time.perf_counter() - start, time.process_time() - cpu
     progress.value = result.stats["sim_time_s"]
     summary = summarize(result)
     s = result.signals
@@ -183,6 +183,10 @@ def _sim_run(progress, scenario, overrides, integrator, accuracy, duration):
     stats = dict(result.stats)
     return dict(
         stats=stats, wall_s=stats["wall_time_s"], wall_with_build_s=wall_total,
+        cpu_with_build_s=cpu_total,
+        # CPU time of the timed part, estimated with the whole child's CPU / wall ratio
+        # (simulate times its own wall only); below wall_s when the machine is contended.
+        cpu_s=stats["wall_time_s"] * cpu_total / wall_total,
         real_time_factor=stats["sim_time_s"] / stats["wall_time_s"],
         max_z1_norm=result.max_z1_norm, k_d=sc.controller.k_d,
         barrier_ok=bool(result.max_z1_norm < sc.controller.k_d),
@@ -348,12 +352,14 @@ def flat_run(progress=None, scenario=None, overrides=(), method="RK45", rtol=1e-
     start = time.perf_counter()
     flat = FlatClosedLoop(sc)
     build = time.perf_counter() - start
+    cpu = time.process_time()
     result = flat.simulate(method, rtol=rtol, atol=atol, duration=duration,
                            progress=progress, wall_cap=wall_cap, mode=mode,
                            sparse_jacobian=sparse_jacobian)
+    cpu = time.process_time() - cpu
     st = result.stats
     evals = st["rhs_evaluations"]
-    return dict(stats=st, wall_s=st["wall_s"], build_s=build,
+    return dict(stats=st, wall_s=st["wall_s"], cpu_s=cpu, build_s=build,
                 real_time_factor=st["real_time_factor"],
                 complete=bool(st["reached_t"] >= st["sim_time_s"] - 1e-9),
                 us_per_evaluation=1e6 * st["wall_s"] / evals if evals else None,
@@ -378,38 +384,8 @@ def flat_peer(diagram_run: dict, reference_run: dict | None, scenario=None, over
     variant's run early (reported with the time it reached: BDF in "pieces" restarts at
     every 5 ms piece with a fresh finite-difference Jacobian of 1,550 evaluations). Ratio of
     the diagram's wall time to the best complete variant's."""
-    rows = []
     have_diagram = diagram_run.get("status") == "ok"
-    for method, mode, sparse in methods:
-        # "pieces" stops itself at the cap (and reports how far it got); "through" is one
-        # solve_ivp call, stopped by the child's timeout (with the time it reached).
-        r = run_isolated(flat_run, cap if mode == "through" else timeout, scenario=scenario,
-                         overrides=list(overrides), method=method, rtol=tolerance,
-                         atol=tolerance, duration=duration,
-                         wall_cap=cap if mode == "pieces" else None, mode=mode,
-                         sparse_jacobian=sparse)
-        row = dict(method=method, mode=mode, sparse_jacobian=sparse, tolerance=tolerance,
-                   status=r.get("status"))
-        if r.get("status") == "ok":
-            row.update({k: r[k] for k in ("wall_s", "build_s", "real_time_factor", "complete",
-                                          "us_per_evaluation", "max_z1_norm", "peak_rss_mb")})
-            row.update({k: r["stats"][k] for k in ("reached_t", "pieces", "steps", "nfev",
-                                                   "njev", "nlu", "rhs_evaluations")})
-            row["latch_times"] = r["latch_times"]
-            if have_diagram:
-                row["vs_diagram"] = q_difference(diagram_run, r)
-                row["same_latches"] = _same_latches(r, diagram_run)
-        else:
-            row.update(error=r.get("error"), reached_t=r.get("reached_t"),
-                       cap_s=cap if mode == "through" else timeout)
-        rows.append(row)
-    out = dict(rows=rows, tolerance=tolerance)
-    complete = [row for row in rows if row.get("complete")]
-    if have_diagram and complete:
-        best = min(complete, key=lambda row: row["wall_s"])
-        out.update(best_method=f"{best['method']} ({best['mode']})", best_wall_s=best["wall_s"],
-                   diagram_wall_s=diagram_run["wall_s"],
-                   diagram_to_best_flat_wall_ratio=diagram_run["wall_s"] / best["wall_s"])
+    tight = cross = None
     if tight_tolerance:
         tight = run_isolated(flat_run, timeout, scenario=scenario, overrides=list(overrides),
                              method="RK45", rtol=tight_tolerance, atol=tight_tolerance,
@@ -426,6 +402,43 @@ def flat_peer(diagram_run: dict, reference_run: dict | None, scenario=None, over
                 cross["vs_diagram"] = q_difference(diagram_run, tight)
         else:
             cross["error"] = tight.get("error")
+    rows = []
+    for method, mode, sparse in methods:
+        # "pieces" stops itself at the cap (and reports how far it got); "through" is one
+        # solve_ivp call, stopped by the child's timeout (with the time it reached).
+        r = run_isolated(flat_run, cap if mode == "through" else timeout, scenario=scenario,
+                         overrides=list(overrides), method=method, rtol=tolerance,
+                         atol=tolerance, duration=duration,
+                         wall_cap=cap if mode == "pieces" else None, mode=mode,
+                         sparse_jacobian=sparse)
+        row = dict(method=method, mode=mode, sparse_jacobian=sparse, tolerance=tolerance,
+                   status=r.get("status"))
+        if r.get("status") == "ok":
+            row.update({k: r[k] for k in ("wall_s", "cpu_s", "build_s", "real_time_factor",
+                                          "complete",
+                                          "us_per_evaluation", "max_z1_norm", "peak_rss_mb")})
+            row.update({k: r["stats"][k] for k in ("reached_t", "pieces", "steps", "nfev",
+                                                   "njev", "nlu", "rhs_evaluations")})
+            row["latch_times"] = r["latch_times"]
+            if have_diagram:
+                row["vs_diagram"] = q_difference(diagram_run, r)
+                row["same_latches"] = _same_latches(r, diagram_run)
+            if tight is not None and tight.get("status") == "ok":
+                # Its own integration error: against the flat ODE at the tight tolerance.
+                row["vs_flat_tight"] = q_difference(tight, r)
+        else:
+            row.update(error=r.get("error"), reached_t=r.get("reached_t"),
+                       cap_s=cap if mode == "through" else timeout)
+        rows.append(row)
+    out = dict(rows=rows, tolerance=tolerance)
+    complete = [row for row in rows if row.get("complete")]
+    if have_diagram and complete:
+        best = min(complete, key=lambda row: row["wall_s"])
+        out.update(best_method=f"{best['method']} ({best['mode']})", best_wall_s=best["wall_s"],
+                   diagram_wall_s=diagram_run["wall_s"],
+                   diagram_to_best_flat_wall_ratio=diagram_run["wall_s"] / best["wall_s"],
+                   diagram_to_best_flat_cpu_ratio=diagram_run["cpu_s"] / best["cpu_s"])
+    if cross is not None:
         out["cross_check"] = cross
     return out
 
@@ -860,7 +873,8 @@ def integrator_overhead_run(progress=None, scenario=None, overrides=(), max_step
                 us_per_step_all=per_step, us_per_state_step=us / total)
 
 
-def event_floor_run(progress=None, scenario=None, overrides=(), duration=None) -> dict:
+def event_floor_run(progress=None, scenario=None, overrides=(), duration=None,
+                    real_events: bool = False) -> dict:
     """B5 (a): the steps the closed loop's discrete events and maximum step force on any
     integrator, and their C++ cost at its state sizes.
 
@@ -870,7 +884,11 @@ def event_floor_run(progress=None, scenario=None, overrides=(), duration=None) -
     and the reshaper's check period (the diagram's periodic updates, without their Python),
     with the scenario's SimulatorConfig (so ``max_step_size`` too), advanced in the 100 chunks
     ``simulate`` uses. ``steps`` is then the floor no error control can go below, and
-    ``wall_s`` [s] their cost with no Python at all.
+    ``wall_s`` [s] their cost with no Python at all. With ``real_events`` the holds are
+    replaced by the scenario's own human force, force sensor and trajectory reshaper (as
+    ``reshaper_run`` builds them): the same steps, now with the events' Python and every
+    window's network integration (``windows``), still without a derivative evaluation in
+    Python. Needs a force that does not depend on the arm (not the virtual human).
     """
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
     from pydrake.systems.framework import DiagramBuilder
@@ -894,22 +912,51 @@ def event_floor_run(progress=None, scenario=None, overrides=(), duration=None) -
         periods["force_sensor"] = 1.0 / sc.human_force.sensor.sample_rate
     if sc.reshaping.enabled:
         periods["reshaper_check"] = sc.reshaping.check_period
-    for name, period in periods.items():
-        source = builder.AddNamedSystem(f"{name}_input", ConstantVectorSource(np.ones(2)))
-        hold = builder.AddNamedSystem(name, ZeroOrderHold(period, 2))
-        builder.Connect(source.get_output_port(), hold.get_input_port())
+    reshaper = None
+    if real_events:
+        from drake_exo.desired_trajectory import DesiredTrajectory
+        from drake_exo.exoskeleton import AddExoskeletonPlant
+        from drake_exo.human_force import AddHumanForce
+        from drake_exo.kinematics import ArmKinematics
+        from drake_exo.trajectory_reshaper import TrajectoryReshaper
+
+        desired = DesiredTrajectory(sc.desired_trajectory)
+        geometry = AddExoskeletonPlant(DiagramBuilder(), sc.subject, sc.source).geometry
+        force = AddHumanForce(builder, sc.human_force, desired,
+                              ArmKinematics(*geometry.lengths), sc.seed, sc.source)
+        if force.state_input is not None:
+            raise ValueError(f"human_force.kind {sc.human_force.kind!r} depends on the arm")
+        reshaper = builder.AddNamedSystem(
+            "trajectory_reshaper",
+            TrajectoryReshaper(sc.reshaping, desired, sc.duration, sc.source))
+        builder.Connect(force.F_measured, reshaper.GetInputPort("F_h"))
+    else:
+        for name, period in periods.items():
+            source = builder.AddNamedSystem(f"{name}_input", ConstantVectorSource(np.ones(2)))
+            hold = builder.AddNamedSystem(name, ZeroOrderHold(period, 2))
+            builder.Connect(source.get_output_port(), hold.get_input_port())
     diagram = builder.Build()
     config = simulator_config(sc)
     simulator = Simulator(diagram)
     ApplySimulatorConfig(config, simulator)
-    start = time.perf_counter()
+    windows = [0, -math.inf]
+    if reshaper is not None:
+        def count(root_context):
+            t_i = reshaper.latched_window(reshaper.GetMyContextFromRoot(root_context)).t_i
+            if t_i != windows[1]:
+                windows[:] = [windows[0] + 1, t_i]
+        # A latch is seen at the step after it; one Python call per step is part of the cost.
+        simulator.set_monitor(count)
+    start, cpu = time.perf_counter(), time.process_time()
     simulator.Initialize()
     _advance(simulator, end, progress)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
     integ = simulator.get_integrator()
     steps = integ.get_num_steps_taken()
     total = sum(n for _, n in sizes)
     return dict(duration=end, sizes=sizes, continuous_states=total, event_periods=periods,
+                real_events=real_events, windows=windows[0] if reshaper is not None else None,
+                cpu_s=cpu,
                 integrator=config.integration_scheme, accuracy=config.accuracy,
                 max_step_size=config.max_step_size, steps=steps,
                 derivative_evaluations=integ.get_num_derivative_evaluations(), wall_s=wall,
@@ -931,10 +978,12 @@ def evaluation_cost_run(progress=None, scenario=None, overrides=(), at_t: float 
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
     from drake_exo.diagram import build_diagram
-    from drake_exo.simulation import simulator_config
+    from drake_exo.simulation import LOGGED_PORTS, simulator_config
 
     sc = _load(scenario, overrides)
-    exo = build_diagram(sc)
+    periods = dict.fromkeys(LOGGED_PORTS, 0.01)
+    periods["adaptive_state"] = 0.05
+    exo = build_diagram(sc, periods)  # with simulate's loggers, to time one publish
     simulator = Simulator(exo.diagram)
     ApplySimulatorConfig(simulator_config(sc), simulator)
     context = simulator.get_mutable_context()
@@ -970,8 +1019,22 @@ def evaluation_cost_run(progress=None, scenario=None, overrides=(), at_t: float 
     full = timed(lambda: exo.diagram.CalcTimeDerivatives(context, derivatives))
     controller = timed(lambda: tau.Eval(ctrl_context))
     reshaper = timed(lambda: desired.Eval(reshaper_context))
+    # simulate's monitor (z1 = q − Ω⁻¹(x_r) and the barrier check), once per step.
+    plant, inverse = exo.plant, exo.kinematics.inverse
+    plant_ctx = exo.plant.GetMyContextFromRoot(context)
+    x_r = exo.impedance.GetOutputPort("x_r")
+    impedance_ctx = exo.impedance.GetMyContextFromRoot(context)
+
+    def monitor():
+        z1 = plant.GetPositions(plant_ctx) - inverse(x_r.Eval(impedance_ctx))
+        exo.controller.barrier_check(t, z1)
+
+    # One publish of all 16 loggers (what a 0.01 s log instant costs, the 0.05 s weights
+    # logger included), after the same invalidation: every logged output is recomputed.
+    publish = timed(lambda: exo.diagram.ForcedPublish(context))
     return dict(at_t=at_t, repeats=repeats, us_per_evaluation=full,
                 us_controller_tau=controller, us_reshaper_desired=reshaper,
+                us_monitor=timed(monitor), us_publish=publish,
                 window_active=bool(exo.reshaper.latched_window(reshaper_context).active),
                 continuous_states=exo.diagram.num_continuous_states())
 
@@ -993,12 +1056,14 @@ def lower_bound(scenario=None, overrides=(), duration=None, max_step_size=2e-4,
     """
     events = run_isolated(event_floor_run, timeout, scenario=scenario,
                           overrides=list(overrides), duration=duration)
+    real = run_isolated(event_floor_run, timeout, scenario=scenario,
+                        overrides=list(overrides), duration=duration, real_events=True)
     overhead = run_isolated(integrator_overhead_run, timeout, scenario=scenario,
                             overrides=list(overrides), max_step_size=max_step_size,
                             steps=overhead_steps, repeats=repeats)
     evaluation = run_isolated(evaluation_cost_run, timeout, scenario=scenario,
                               overrides=list(overrides))
-    out = dict(events=events, overhead=overhead, evaluation=evaluation,
+    out = dict(events=events, real_events=real, overhead=overhead, evaluation=evaluation,
                duration=events.get("duration", duration))
     if events.get("status") == "ok":
         out.update(event_steps=events["steps"], wall_floor_s=events["wall_s"],
@@ -1009,14 +1074,22 @@ def lower_bound(scenario=None, overrides=(), duration=None, max_step_size=2e-4,
         steps = run["stats"]["steps"]
         evals = run["stats"]["derivative_evaluations"]
         windows = run.get("windows", 0)
+        duration_run = run["stats"]["sim_time_s"]
         parts = dict(cpp_steps_s=steps * overhead["us_per_step"] * 1e-6,
                      evaluations_s=evals * evaluation["us_per_evaluation"] * 1e-6,
+                     monitor_s=steps * evaluation["us_monitor"] * 1e-6,
+                     publishes_s=(math.floor(duration_run / 0.01 + 1e-9) + 1)
+                     * evaluation["us_publish"] * 1e-6,
                      windows_s=windows * (window_ms or 0.0) * 1e-3)
+        if real.get("status") == "ok":
+            # The events' own Python: the real-events run minus the C++-only run.
+            parts["event_python_s"] = (real["cpu_s"] - events["cpu_s"]
+                                       - (real.get("windows") or 0) * (window_ms or 0.0) * 1e-3)
         out["closed_loop"] = dict(
             steps=steps, evaluations=evals, windows=windows,
             event_forced_steps=events["steps"],
             error_control_steps=steps - events["steps"],
             evaluations_per_step=evals / steps, wall_s=run["wall_s"],
-            model_parts_s=parts, model_s=sum(parts.values()),
+            cpu_s=run.get("cpu_s"), model_parts_s=parts, model_s=sum(parts.values()),
             wall_to_floor=run["wall_s"] / events["wall_s"])
     return out
