@@ -1,4 +1,4 @@
-"""Benchmarks of the closed loop and its parts (issue 7): B1-B5.
+"""Benchmarks of the closed loop and its parts (issues 7 and 12): B1-B6.
 
 Library code for ``analysis/benchmarks.py``. Every timed run executes in a fresh child
 process (``run_isolated``), so that its peak memory is its own: ``peak_rss_mb`` is the
@@ -16,13 +16,19 @@ dropped.
 - B2 ``work_precision``: wall time against error (joint trajectories and NN weights) relative
   to a tight reference run, per integrator and accuracy.
 - B3 ``reshaping_solves``: one reshaping solve by the exact dense KKT solve, OSQP, Clarabel
-  and the PDNN (to 2 % and to 1e-4) in µs, beside the paper's 0.018 s and 0.3 s.
+  and the PDNN (to 2 % and to 1e-4) in µs, beside the paper's 0.018 s and 0.3 s; and the
+  per-window network integration (``window_cost``: ms, steps, evaluations per window, both
+  axes) per implicit integrator, against the budget of 100 ms (aim 20 ms).
 - B4 ``scaling``: wall time against the number of waypoints N and of RBF nodes.
-- B5 ``lower_bound``: a floor on the closed loop's wall time that no optimization of our
-  Python code can beat: the RK3 steps the stiff reshaper alone forces on the horizon
-  (``reshaper_run``) times the pure C++ cost of one error-controlled RK3 step over the closed
-  loop's continuous-state sizes (``integrator_overhead_run``), and the real-time factor it
-  caps.
+- B5 ``lower_bound``: what sets the closed loop's wall time now that the network is integrated
+  per window: the steps the sensor's samples and the reshaper's checks force
+  (``event_floor_run``, C++ only, and with the real event systems), the C++ cost of an RK3
+  step per state (``integrator_overhead_run``), the Python cost of one derivative evaluation,
+  of the monitor and of a publish (``evaluation_cost_run``), and a cost model of B1's run.
+  (``reshaper_run`` measures the inline network's stiff steps, the former floor.)
+- B6 ``flat_peer`` (with B1, ``closed_loop(flat_methods=...)``): the same closed loop as one
+  flat ODE (``drake_exo.flat_closed_loop``) with scipy's ``solve_ivp``, per method and event
+  handling: wall time, agreement with the diagram, and a tight cross-check of the wiring.
 """
 
 from __future__ import annotations
