@@ -133,7 +133,14 @@ def control_law(z1: np.ndarray, z2: np.ndarray, k_d: float, K2: np.ndarray, Kr: 
                           f_hat, tau_e, sign_width)
 
 
-@njit(cache=True)
+# Compiled eagerly (explicit signatures, "A" layout): the cache is loaded at import, never in
+# the middle of a run, where an interrupt landing inside numba's loader surfaces as a
+# SystemError instead of a KeyboardInterrupt.
+_VEC = "float64[:]"
+
+
+@njit(f"{_VEC}({_VEC}, {_VEC}, float64, {_VEC}, {_VEC}, float64[:, :], float64[:, :], {_VEC}, "
+      f"{_VEC}, {_VEC}, {_VEC}, {_VEC}, float64)", cache=True)
 def control_torque(z1: np.ndarray, z2: np.ndarray, csc2: float, K2: np.ndarray,
                    Kr: np.ndarray, M_hat: np.ndarray, C_hat: np.ndarray, G_hat: np.ndarray,
                    alpha1: np.ndarray, alpha1dot: np.ndarray, f_hat: np.ndarray,
@@ -141,11 +148,15 @@ def control_torque(z1: np.ndarray, z2: np.ndarray, csc2: float, K2: np.ndarray,
     """τ of (43) given csc²(u) (see ``tracking_terms``), otherwise as ``control_law``
     (compiled: evaluated at every derivative evaluation)."""
     sign = np.tanh(z2 / sign_width) if sign_width > 0 else np.sign(z2)
-    return (M_hat @ alpha1dot + C_hat @ alpha1 + (G_hat + f_hat - tau_e)
-            - (csc2 * z1 + K2 * z2 + Kr * sign))
+    tau = (G_hat + f_hat - tau_e) - (csc2 * z1 + K2 * z2 + Kr * sign)
+    for i in range(tau.shape[0]):  # M̂ α̇1 + Ĉ α1 (a loop: numba's @ wants contiguous arrays)
+        for k in range(alpha1.shape[0]):
+            tau[i] += M_hat[i, k] * alpha1dot[k] + C_hat[i, k] * alpha1[k]
+    return tau
 
 
-@njit(cache=True)
+@njit(f"Tuple(({_VEC}, {_VEC}, {_VEC}, {_VEC}, {_VEC}, float64))({_VEC}, {_VEC}, {_VEC}, "
+      f"{_VEC}, {_VEC}, float64, {_VEC})", cache=True)
 def tracking_terms(q: np.ndarray, qdot: np.ndarray, q_r: np.ndarray, qdot_r: np.ndarray,
                    qddot_r: np.ndarray, k_d: float, K1: np.ndarray):
     """(z1, ż1, α1, α̇1, z2, csc²(u)) of (30), (31), (35), (36) and (43) in one pass.
@@ -225,7 +236,7 @@ def adapt_d(S_d: np.ndarray, f_tilde: np.ndarray, W_d: np.ndarray, K_d: np.ndarr
     return _law(S_d, K_d * f_tilde, W_d, Gamma, theta, W_ref)
 
 
-@njit(cache=True)
+@njit(f"{_VEC}({', '.join([_VEC] * 16)})", cache=True)
 def adapt_all(out: np.ndarray, W: np.ndarray, W_ref: np.ndarray, leak: np.ndarray,
               S_D: np.ndarray, S_C: np.ndarray, S_G: np.ndarray, S_d: np.ndarray,
               z2: np.ndarray, alpha1: np.ndarray, alpha1dot: np.ndarray, Kd_f_tilde: np.ndarray,

@@ -31,7 +31,9 @@ def gaussian_rbf(Z: np.ndarray, centres: np.ndarray, widths: np.ndarray | float)
     return np.exp(-np.einsum("ij,ij->i", d, d) / np.asarray(widths, dtype=float) ** 2)
 
 
-@njit(cache=True)
+# Compiled eagerly (explicit signature): see blf_control.control_torque.
+@njit("float64[:](float64[:], float64[:], float64[:], float64[:], int64[:], int64[:, :], float64)",
+      cache=True)
 def lattice_features(Z: np.ndarray, mid: np.ndarray, inv_half: np.ndarray,
                      levels: np.ndarray, level_dim: np.ndarray, node_columns: np.ndarray,
                      inv_eta2: float) -> np.ndarray:

@@ -276,11 +276,14 @@ def _headless(html: Path, extra: list[str], chromium: str | None, wait_ms: int,
 
 
 def screenshot(html: str | Path, png: str | Path, size: tuple[int, int] = (1000, 700),
-               chromium: str | None = None, wait_ms: int = 3000, timeout: float = 180.0
+               chromium: str | None = None, wait_ms: int = 800, timeout: float = 180.0
                ) -> Path:
     """Loads ``html`` in headless Chromium (no network) and saves a ``size`` screenshot.
 
     ``wait_ms`` of virtual time lets the page's scripts run (and the recording play) first.
+    The scene is drawn within 500 ms; software rendering makes every further 1,000 ms of
+    virtual time cost 5-60 s of real time on a loaded 2-core machine (measured), so keep it
+    short.
     Raises RuntimeError with Chromium's output if no screenshot was written.
     """
     png = Path(png).resolve()

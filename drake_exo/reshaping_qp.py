@@ -388,7 +388,9 @@ class BezierBasis:
                          points @ b2 + 2.0 * (rates @ b1) + accels @ b])
 
 
-@njit(cache=True)
+# Compiled eagerly (explicit signature): see blf_control.control_torque.
+@njit("float64[:, :](float64, float64, float64, float64[:], float64[:, :, :, :], "
+      "float64[:, :], float64[:, :], float64[:, :], float64[:], float64[:, :])", cache=True)
 def moving_bezier_deformation(t: float, t_i: float, T: float, knots: np.ndarray,
                               coefficients: np.ndarray, last: np.ndarray, lower: np.ndarray,
                               upper: np.ndarray, free: np.ndarray, G: np.ndarray

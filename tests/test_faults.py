@@ -165,7 +165,7 @@ def test_faults_off_add_no_system_and_no_state():
     assert names == {"plant", "scene_graph", "handle_force", "minus_f_dis", "human_force",
                      "force_sensor", "trajectory_reshaper", "impedance_model",
                      "joint_reference", "interaction_torque", "controller", "actuators",
-                     "disturbance"}
+                     "disturbance", "joint_stops", "applied_generalized_force"}
     sensor = exo.diagram.GetSubsystemByName("force_sensor")
     assert sensor.CreateDefaultContext().get_discrete_state_vector().size() == 2
     assert not exo.diagram.HasOutputPort("measured_state")
