@@ -33,7 +33,7 @@ ADAPTIVE_PORTS = ("adaptive_state", "adaptive_state_derivative")
 #: k·0.05 s in floating point) differ by an ulp, and update events (sensor samples, latches)
 #: at the shared nominal time fall between them, so the 100 Hz samples are not that instant.
 ADAPTIVE_INPUTS = ("state", "joint_reference", "tau_e", "tau", "tau_command", "f_dis",
-                   "F_h", "diagnostics")
+                   "F_h", "diagnostics", "measured_state")  # the last with faulty encoders
 
 
 @dataclasses.dataclass

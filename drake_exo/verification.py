@@ -514,6 +514,8 @@ def law_claims(scenario: Scenario, s: dict, plant) -> list[Claim]:
                 for i in LAW_IDS]
     a = {n: s[f"{n}_adaptive"] for n in ("state", "joint_reference", "tau_e", "tau_command",
                                          "f_dis")}
+    if "measured_state_adaptive" in s:  # faulty encoders: the q, q̇ the controller saw
+        a["state"] = s["measured_state_adaptive"]
     tau, f_hat, res, der = [], [], [], []
     for j in range(len(X)):
         y, r = a["state"][j], a["joint_reference"][j]
@@ -614,6 +616,10 @@ def proof_claims(scenario: Scenario, s: dict, shared: dict) -> tuple[list[Claim]
     if "joint_reference_adaptive" not in s or "adaptive_state_derivative" not in s:
         return [not_available(i, "proof step", "Theorem 4", "the run did not log the "
                               "adaptive rate and the inputs at its samples")
+                for i in PROOF_IDS], {}
+    if "measured_state" in s:
+        return [not_available(i, "proof step", "Theorem 4", "encoder faults are on: the "
+                              "proofs assume the controller measures q and q̇ exactly")
                 for i in PROOF_IDS], {}
     plant = shared["plant"]
     traj_a = ly.Trajectory.along(plant, s["state_adaptive"][:, :2],

@@ -120,6 +120,25 @@ def test_encoder_quantization_is_what_the_controller_sees(encoder_faults):
     assert np.max(np.abs(z1 - (q - s["q_r"]))) > 0.0005
 
 
+def test_laws_are_re_derived_from_what_the_encoders_gave_the_controller(encoder_faults):
+    """With faulty encoders the re-derived laws (43)-(48) hold on the measured q, q̇ (what the
+    controller saw, logged at the adaptive samples) and not on the true ones; the proofs'
+    steps, which assume exact measurement, are n/a."""
+    from drake_exo.lyapunov import TruePlant
+    from drake_exo.verification import law_claims, proof_claims
+
+    scenario = load_scenario("subject1", [*BASE, "encoders.quantization=0.002",
+                                          "encoders.noise_std_qdot=[0.05, 0.05]"])
+    plant = TruePlant(scenario.subject, scenario.source)
+    claims = {c.id: c for c in law_claims(scenario, encoder_faults, plant)}
+    assert all(c.status == "pass" for c in claims.values()), claims
+    truth = {k: v for k, v in encoder_faults.items() if k != "measured_state_adaptive"}
+    claims = {c.id: c for c in law_claims(scenario, truth, plant)}
+    assert claims["laws.tau"].status == "fail"  # the true state is not what it saw
+    proof, _ = proof_claims(scenario, encoder_faults, {"plant": plant})
+    assert proof and all(c.status == "n/a" for c in proof)
+
+
 def test_encoder_velocity_noise_has_its_standard_deviation(encoder_faults):
     s = encoder_faults
     noise = s["measured_state"][:, 2:] - s["state"][:, 2:]
