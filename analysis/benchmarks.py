@@ -19,8 +19,7 @@ process (its own peak memory, ru_maxrss); capped runs are reported as capped. Li
 
 import argparse
 import json
-import os
-import tempfile
+import sys
 from pathlib import Path
 
 import matplotlib
@@ -29,6 +28,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from drake_exo import benchmarks as bm
+from drake_exo.config_io import ConfigError
+from drake_exo.output_folder import StagedFolder
 
 #: The benchmarks ``--only`` may name.
 BENCHMARKS = ("B1", "B2", "B3", "B4", "B5", "B6")
@@ -222,12 +223,28 @@ def main(argv=None) -> int:
                         help="comma-separated subset of " + ", ".join(BENCHMARKS))
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                         help="scenario override for B1, B2 and B5 (repeatable)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace --out if it is an earlier drake-exo output folder")
     args = parser.parse_args(argv)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     which = {s.strip().upper() for s in args.only.split(",")}
     if which - set(BENCHMARKS):
         parser.error(f"--only: unknown {', '.join(sorted(which - set(BENCHMARKS)))}")
+    try:
+        folder = StagedFolder(args.out, "benchmarks", args.overwrite)
+    except (ConfigError, OSError) as e:
+        print(f"benchmarks: error: {e}", file=sys.stderr)
+        return 2
+    try:
+        _run(args, which, folder.path)
+    except BaseException:
+        folder.abort()
+        raise
+    print(f"\nwrote {folder.commit() / 'benchmarks.json'}")
+    return 0
+
+
+def _run(args, which: set[str], out: Path) -> None:
+    """The benchmarks in ``which``, printed, with benchmarks.json and plots in ``out``."""
     results = {"quick": args.quick, "overrides": args.set}
     if "B3" in which:
         results["B3"] = bm.reshaping_solves(repeats=500 if args.quick else 2000)
@@ -261,12 +278,8 @@ def main(argv=None) -> int:
                                        closed_loop_run=results.get("B1", {}).get("closed_loop"),
                                        window_ms=window_ms)
         _print_b5(results["B5"], results.get("B1"))
-    fd, tmp = tempfile.mkstemp(dir=out, prefix=".benchmarks.", suffix=".json")
-    with os.fdopen(fd, "w") as f:
+    with open(out / "benchmarks.json", "w") as f:  # inside the staging folder
         json.dump(results, f, indent=2, allow_nan=True, default=float)
-    os.replace(tmp, out / "benchmarks.json")
-    print(f"\nwrote {out / 'benchmarks.json'}")
-    return 0
 
 
 if __name__ == "__main__":
