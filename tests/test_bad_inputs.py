@@ -520,6 +520,13 @@ def test_verify_out_replaces_only_with_overwrite(tiny_run, sandbox):
 
 # -- interrupts: real processes ---------------------------------------------------------------
 
+def _interactive_sigint() -> None:
+    """In the child before exec: SIGINT as a terminal gives it. A background job of a
+    non-interactive shell (a CI runner) inherits SIGINT ignored, and Python then leaves it
+    ignored, so a Ctrl-C test would test nothing."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _interrupt(tmp_path: Path, signum: int) -> tuple[int, str, str]:
     """Starts a 5 s run, sends ``signum`` once it reports progress; returns the exit code,
     all of stderr and what it printed after the signal."""
@@ -527,7 +534,7 @@ def _interrupt(tmp_path: Path, signum: int) -> tuple[int, str, str]:
     proc = subprocess.Popen(
         [sys.executable, "-m", "drake_exo", "simulate", "--duration", "5", "--no-figures",
          "--out", "run"], cwd=tmp_path, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
-        text=True, env=env)
+        text=True, env=env, preexec_fn=_interactive_sigint)
     lines = []
     deadline = time.monotonic() + 120.0
     try:

@@ -179,8 +179,10 @@ def test_sigint_then_resume_completes_without_repeating(base_scenario, tmp_path)
     command = [sys.executable, str(ROOT / "analysis" / "monte_carlo.py"), "--out", str(out),
                "--scenario", str(base_scenario), "--runs", "6", "--duration", "0.3",
                "--seed", "11", "--workers", "1", "--onset", "0.05", "0.15", "--no-figures"]
+    # SIGINT as a terminal gives it (a CI runner's background job inherits it ignored).
     first = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                             text=True)
+                             text=True, preexec_fn=lambda: signal.signal(signal.SIGINT,
+                                                                         signal.SIG_DFL))
     records = out / "runs.jsonl"
     deadline = time.monotonic() + 90
     while time.monotonic() < deadline and first.poll() is None:
