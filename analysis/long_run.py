@@ -28,9 +28,7 @@ import numpy as np
 import psutil
 
 from drake_exo.config_io import ConfigError
-from drake_exo.figures import plot_run
-from drake_exo.rendering import render_diagram
-from drake_exo.results import ResultsWriter, derived_signals, summarize
+from drake_exo.results import ResultsWriter, summarize
 from drake_exo.scenario import load_scenario
 from drake_exo.simulation import simulate
 
@@ -98,14 +96,8 @@ def main(argv: list[str] | None = None) -> int:
             non_finite_signals=[k for k, ok in finite.items() if not ok],
             max_z1_norm=result.max_z1_norm, k_d=scenario.controller.k_d,
             rss_trace_mb=[[float(t), r / MB] for t, r in rss])
-        summary = summarize(result)
-        writer.write(result, summary)
-        if not args.no_figures:
-            signals = dict(result.signals)
-            signals.update(derived_signals(result))
-            plot_run(signals, scenario.controller.k_d, writer.path / "figures",
-                     title=scenario.description)
-            render_diagram(result.exo.diagram, writer.path / "diagram.svg")
+        writer.write(result, summarize(result))
+        writer.write_extras(result, figures=not args.no_figures)
         (writer.path / "long_run.json").write_text(json.dumps(report, indent=1))
         text = _markdown(report)
         (writer.path / "long_run.md").write_text(text)

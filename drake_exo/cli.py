@@ -44,9 +44,7 @@ def _add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _simulate(args) -> int:
-    from drake_exo.figures import plot_run
-    from drake_exo.rendering import render_diagram
-    from drake_exo.results import ResultsWriter, derived_signals, summarize
+    from drake_exo.results import ResultsWriter, summarize
     from drake_exo.simulation import simulate
 
     scenario = load_scenario(args.scenario, args.overrides)
@@ -76,18 +74,7 @@ def _simulate(args) -> int:
             raise blame_overrides(e, scenario.overrides) from None
         summary = summarize(result)
         writer.write(result, summary)
-        if not args.no_figures:
-            signals = dict(result.signals)
-            signals.update(derived_signals(result))
-            plot_run(signals, scenario.controller.k_d, writer.path / "figures",
-                     title=f"{Path(scenario.source).stem}: {scenario.description}")
-            render_diagram(result.exo.diagram, writer.path / "diagram.svg")
-        if args.replay:
-            from drake_exo.replay import replay_html, write_replay
-
-            signals = dict(result.signals)
-            signals.update(derived_signals(result))
-            write_replay(replay_html(scenario, signals), writer.path / "replay.html")
+        writer.write_extras(result, figures=not args.no_figures, replay=args.replay)
     except BaseException:
         writer.abort()
         raise

@@ -140,3 +140,22 @@ class ResultsWriter(StagedFolder):
         (staging / "scenario.yaml").write_text(yaml_dump_typed(result.scenario))
         with open(staging / "summary.json", "w") as f:
             json.dump(summary, f, indent=2, allow_nan=False)
+
+    def write_extras(self, result: RunResult, figures: bool = True, replay: bool = False
+                     ) -> None:
+        """The figures (titled with the scenario), the diagram and, with ``replay``, the 3D
+        replay, into the staging folder (after ``write``)."""
+        signals = dict(result.signals)
+        signals.update(derived_signals(result))
+        scenario = result.scenario
+        if figures:
+            from drake_exo.figures import plot_run
+            from drake_exo.rendering import render_diagram
+
+            plot_run(signals, scenario.controller.k_d, self.staging / "figures",
+                     title=f"{Path(scenario.source).stem}: {scenario.description}")
+            render_diagram(result.exo.diagram, self.staging / "diagram.svg")
+        if replay:
+            from drake_exo.replay import replay_html, write_replay
+
+            write_replay(replay_html(scenario, signals), self.staging / "replay.html")
