@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 import tempfile
 from pathlib import Path
@@ -259,24 +260,39 @@ def find_chromium() -> str | None:
 
 
 def _headless(html: Path, extra: list[str], chromium: str | None, wait_ms: int,
-              timeout: float) -> subprocess.CompletedProcess:
+              timeout: float, attempts: int = 3) -> subprocess.CompletedProcess:
     """Runs headless Chromium on ``html`` with a fresh profile and name resolution disabled
-    (any network fetch fails, so what renders is what the file holds)."""
+    (any network fetch fails, so what renders is what the file holds).
+
+    Headless Chromium with a virtual-time budget now and then never finishes (seen here
+    several times: idle, on a quiet machine, until killed): each attempt is given ``timeout``
+    seconds, its whole process group is killed if it overruns, and a fresh one is started,
+    up to ``attempts`` times. Raises subprocess.TimeoutExpired if every attempt overran."""
     chromium = chromium or find_chromium()
     if chromium is None:
         raise RuntimeError("no Chromium found (Debian: apt-get install -y chromium)")
-    with tempfile.TemporaryDirectory(prefix="drake_exo_chromium_") as profile:
-        command = [chromium, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-                   "--no-first-run", "--disable-background-networking",
-                   "--disable-component-update", "--disable-sync",
-                   f"--user-data-dir={profile}", "--host-resolver-rules=MAP * ~NOTFOUND",
-                   f"--virtual-time-budget={int(wait_ms)}", *extra, Path(html).resolve().as_uri()]
-        return subprocess.run(command, capture_output=True, text=True, timeout=timeout,
-                              check=False)
+    for attempt in range(attempts):
+        with tempfile.TemporaryDirectory(prefix="drake_exo_chromium_") as profile:
+            command = [chromium, "--headless", "--no-sandbox", "--disable-gpu",
+                       "--disable-quic", "--no-first-run", "--disable-background-networking",
+                       "--disable-component-update", "--disable-sync",
+                       f"--user-data-dir={profile}", "--host-resolver-rules=MAP * ~NOTFOUND",
+                       f"--virtual-time-budget={int(wait_ms)}", *extra,
+                       Path(html).resolve().as_uri()]
+            proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                    text=True, start_new_session=True)
+            try:
+                out, err = proc.communicate(timeout=timeout)
+                return subprocess.CompletedProcess(command, proc.returncode, out, err)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)  # Chromium's GPU and renderer children too
+                proc.communicate()
+                if attempt == attempts - 1:
+                    raise
 
 
 def screenshot(html: str | Path, png: str | Path, size: tuple[int, int] = (1000, 700),
-               chromium: str | None = None, wait_ms: int = 800, timeout: float = 180.0
+               chromium: str | None = None, wait_ms: int = 800, timeout: float = 40.0
                ) -> Path:
     """Loads ``html`` in headless Chromium (no network) and saves a ``size`` screenshot.
 
@@ -297,7 +313,7 @@ def screenshot(html: str | Path, png: str | Path, size: tuple[int, int] = (1000,
 
 
 def rendered_dom(html: str | Path, chromium: str | None = None, wait_ms: int = 2000,
-                 timeout: float = 180.0) -> str:
+                 timeout: float = 40.0) -> str:
     """The page's DOM after its scripts ran (headless Chromium, no network)."""
     return _headless(Path(html), ["--dump-dom"], chromium, wait_ms, timeout).stdout
 
