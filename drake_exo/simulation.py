@@ -7,7 +7,9 @@ tracks ‖z1‖ at every accepted step; a progress line reports simulated time.
 
 import dataclasses
 import math
+import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
 
@@ -34,6 +36,39 @@ ADAPTIVE_PORTS = ("adaptive_state", "adaptive_state_derivative")
 #: at the shared nominal time fall between them, so the 100 Hz samples are not that instant.
 ADAPTIVE_INPUTS = ("state", "joint_reference", "tau_e", "tau", "tau_command", "f_dis",
                    "F_h", "diagnostics", "measured_state")  # the last with faulty encoders
+
+
+class _DeferredSignals:
+    """Inside the block, SIGINT and SIGTERM (where Python handles them) are recorded and
+    their handlers run at the next ``deliver()``, which the simulator's monitor calls at
+    every step: the KeyboardInterrupt (or the CLI's termination) is raised there, at a step
+    boundary, not inside whatever the signal interrupted (inside numba's dispatcher it
+    surfaced as a SystemError). A signal still pending at the end is delivered then."""
+
+    def __init__(self):
+        self._handlers: dict = {}
+        self._pending: list = []
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for signum in (signal.SIGINT, signal.SIGTERM):
+                handler = signal.getsignal(signum)
+                if callable(handler):  # not SIG_IGN / SIG_DFL: a Python handler
+                    self._handlers[signum] = handler
+                    signal.signal(signum, lambda s, frame: self._pending.append((s, frame)))
+        return self
+
+    def deliver(self) -> None:
+        if self._pending:
+            signum, frame = self._pending[0]
+            self._pending.clear()
+            self._handlers[signum](signum, frame)
+
+    def __exit__(self, *exc) -> None:
+        for signum, handler in self._handlers.items():
+            signal.signal(signum, handler)
+        if exc[0] is None:
+            self.deliver()
 
 
 @dataclasses.dataclass
@@ -125,7 +160,10 @@ def simulate(scenario: Scenario, *, integrator: str | None = None,
     peak = {"z1": 0.0}
     broken: dict = {}
 
+    deferred = _DeferredSignals()
+
     def monitor(root_context) -> EventStatus:
+        deferred.deliver()  # a SIGINT or SIGTERM that arrived during the step raises here
         # Theorem 5's barrier at every accepted step; the controller words the failure.
         # z1 = q − q_r* with q_r* = Ω⁻¹(x_r), as JointReference computes it, but from the
         # impedance model's state: the controller's own z1 would cost a full evaluation of
@@ -146,11 +184,12 @@ def simulate(scenario: Scenario, *, integrator: str | None = None,
     wall_start = time.perf_counter()
     simulator.Initialize()
     try:
-        for t in np.linspace(0.0, end, 101)[1:]:
-            simulator.AdvanceTo(t)
-            report.update(t)
-            if on_advance is not None:
-                on_advance(t)
+        with deferred:
+            for t in np.linspace(0.0, end, 101)[1:]:
+                simulator.AdvanceTo(t)
+                report.update(t)
+                if on_advance is not None:
+                    on_advance(t)
     except RuntimeError:
         if on_barrier != "stop" or not broken:
             raise
