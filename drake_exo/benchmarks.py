@@ -699,6 +699,24 @@ def _scaling_fields(r: dict) -> dict:
 
 # --- B5 --------------------------------------------------------------------------------------
 
+def _integrator_stand_ins(builder, sc) -> list[tuple[str, int]]:
+    """Adds, per leaf system of ``sc``'s diagram with continuous state, a C++ ``Integrator``
+    of the same size fed by a constant (the integrator's own cost, no Python); returns the
+    (name, size) pairs."""
+    from pydrake.systems.primitives import ConstantVectorSource, Integrator
+
+    from drake_exo.diagram import build_diagram
+
+    sizes = [(s.get_name(), s.num_continuous_states())
+             for s in _leaf_systems(build_diagram(sc).diagram)
+             if s.num_continuous_states() > 0]
+    for name, n in sizes:
+        source = builder.AddNamedSystem(f"{name}_input", ConstantVectorSource(np.ones(n)))
+        integrator = builder.AddNamedSystem(name, Integrator(n))
+        builder.Connect(source.get_output_port(), integrator.get_input_port())
+    return sizes
+
+
 def _leaf_systems(diagram):
     """The leaf systems of ``diagram``, nested diagrams flattened, in insertion order."""
     from pydrake.systems.framework import Diagram
@@ -835,20 +853,12 @@ def integrator_overhead_run(progress=None, scenario=None, overrides=(), max_step
     """
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
     from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource, Integrator
 
-    from drake_exo.diagram import build_diagram
     from drake_exo.simulation import simulator_config
 
     sc = _load(scenario, overrides)
-    sizes = [(s.get_name(), s.num_continuous_states())
-             for s in _leaf_systems(build_diagram(sc).diagram)
-             if s.num_continuous_states() > 0]
     builder = DiagramBuilder()
-    for name, n in sizes:
-        source = builder.AddNamedSystem(f"{name}_input", ConstantVectorSource(np.ones(n)))
-        integrator = builder.AddNamedSystem(name, Integrator(n))
-        builder.Connect(source.get_output_port(), integrator.get_input_port())
+    sizes = _integrator_stand_ins(builder, sc)
     diagram = builder.Build()
     config = simulator_config(sc)
     config.max_step_size = max_step_size
@@ -898,21 +908,14 @@ def event_floor_run(progress=None, scenario=None, overrides=(), duration=None,
     """
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
     from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource, Integrator, ZeroOrderHold
+    from pydrake.systems.primitives import ConstantVectorSource, ZeroOrderHold
 
-    from drake_exo.diagram import build_diagram
     from drake_exo.simulation import simulator_config
 
     sc = _load(scenario, overrides)
     end = sc.duration if duration is None else duration
-    sizes = [(s.get_name(), s.num_continuous_states())
-             for s in _leaf_systems(build_diagram(sc).diagram)
-             if s.num_continuous_states() > 0]
     builder = DiagramBuilder()
-    for name, n in sizes:
-        source = builder.AddNamedSystem(f"{name}_input", ConstantVectorSource(np.ones(n)))
-        integrator = builder.AddNamedSystem(name, Integrator(n))
-        builder.Connect(source.get_output_port(), integrator.get_input_port())
+    sizes = _integrator_stand_ins(builder, sc)
     periods = {}
     if sc.human_force.sensor.enabled and sc.human_force.sensor.sampled:
         periods["force_sensor"] = 1.0 / sc.human_force.sensor.sample_rate
