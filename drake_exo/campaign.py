@@ -188,10 +188,9 @@ def _scenario_file(task: dict, scratch: Path) -> str:
 def run_one(task: dict) -> dict:
     """Simulates and verifies one run (in a worker process). Returns a JSON-able record
     (index, key, overrides, status, claims, message, wall time); never raises."""
-    from drake_exo.results import ResultsWriter, summarize
     from drake_exo.scenario import load_scenario
     from drake_exo.simulation import simulate
-    from drake_exo.verification import load_results, verify, write_report
+    from drake_exo.verification import write_and_verify
 
     start = time.perf_counter()
     record = dict(index=task["index"], key=task["key"], overrides=task["overrides"],
@@ -209,12 +208,7 @@ def run_one(task: dict) -> dict:
                 record["claims"]["theorem5.barrier"] = dict(status="fail", margin=None,
                                                             measured=None, bound=None)
                 return record
-            writer = ResultsWriter(folder)
-            writer.write(result, summarize(result))
-            writer.commit()
-            scenario_run, signals = load_results(folder)
-            v = verify(scenario_run, signals)
-            write_report(v, folder, folder / "verification", plots=False)
+            v = write_and_verify(result, folder)
             record["claims"] = {c.id: dict(status=c.status, margin=c.margin,
                                            measured=c.measured, bound=c.bound)
                                 for c in v.claims}

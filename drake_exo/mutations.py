@@ -217,10 +217,9 @@ def run_defect(name: str | None, scenario: str, duration: float, out,
     monitor stopped the run: flagged by theorem5.barrier's monitor, nothing to verify)."""
     from pathlib import Path
 
-    from drake_exo.results import ResultsWriter, summarize
     from drake_exo.scenario import load_scenario
     from drake_exo.simulation import simulate
-    from drake_exo.verification import load_results, verify, write_report
+    from drake_exo.verification import write_and_verify
 
     defect = DEFECTS[name] if name else None
     reshaping = defect.reshaping if defect else reshaping
@@ -238,12 +237,7 @@ def run_defect(name: str | None, scenario: str, duration: float, out,
             record["failed"] = [("theorem5.barrier (monitor)", None, "<", None, None)]
             return record
     out = Path(out)
-    writer = ResultsWriter(out)
-    writer.write(result, summarize(result))
-    writer.commit()
-    scenario_run, signals = load_results(out)
-    v = verify(scenario_run, signals)
-    write_report(v, out, out / "verification", plots=False)
+    v = write_and_verify(result, out)
     record["claims"] = {c.id: c.as_dict() for c in v.claims}
     record["failed"] = [(c.id, c.measured, c.relation, c.bound, c.margin)
                         for c in v.claims if c.status == "fail"]

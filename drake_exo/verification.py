@@ -1223,6 +1223,22 @@ def _write_files(v: Verification, results: Path, out: Path, plots: bool,
         plot(v, out, title)
 
 
+def write_and_verify(result, folder: Path) -> Verification:
+    """Writes ``result`` (a `simulation.RunResult`) as the results folder ``folder``,
+    verifies it as ``drake-exo verify`` would (from the folder, not from memory) and writes
+    the report without plots into ``folder/verification``: one run of a campaign or of the
+    mutation study."""
+    from drake_exo.results import ResultsWriter, summarize
+
+    writer = ResultsWriter(folder)
+    writer.write(result, summarize(result))
+    writer.commit()
+    scenario, signals = load_results(Path(folder))
+    v = verify(scenario, signals)
+    write_report(v, Path(folder), Path(folder) / "verification", plots=False)
+    return v
+
+
 def write_report(v: Verification, results: Path, out: Path, plots: bool = True,
                  overwrite: bool = True) -> Path:
     """Writes the report into ``out`` atomically (``output_folder.StagedFolder``): an earlier
