@@ -1031,11 +1031,9 @@ def evaluation_cost_run(progress=None, scenario=None, overrides=(), at_t: float 
     # simulate's monitor (z1 = q − Ω⁻¹(x_r) and the barrier check), once per step.
     plant, inverse = exo.plant, exo.kinematics.inverse
     plant_ctx = exo.plant.GetMyContextFromRoot(context)
-    x_r = exo.impedance.GetOutputPort("x_r")
-    impedance_ctx = exo.impedance.GetMyContextFromRoot(context)
 
     def monitor():
-        z1 = plant.GetPositions(plant_ctx) - inverse(x_r.Eval(impedance_ctx))
+        z1 = plant.GetPositions(plant_ctx) - inverse(exo.impedance.position(context))
         exo.controller.barrier_check(t, z1)
 
     # One publish of all 16 loggers (what a 0.01 s log instant costs, the 0.05 s weights

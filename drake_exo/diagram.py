@@ -38,7 +38,7 @@ from drake_exo.disturbance import DisturbanceSource
 from drake_exo.encoders import Encoders
 from drake_exo.exoskeleton import HANDLE_BODY, AddExoskeletonPlant, ExoskeletonPlant, JointStops
 from drake_exo.human_force import AddHumanForce
-from drake_exo.impedance_model import ImpedanceModel
+from drake_exo.impedance_model import AddImpedanceModel, ImpedanceModel
 from drake_exo.interaction import HandleForce, InteractionTorque
 from drake_exo.joint_reference import JointReference
 from drake_exo.kinematics import ArmKinematics, WorkspaceError
@@ -50,7 +50,8 @@ __all__ = ["BLOCKS", "ExoDiagram", "build_diagram"]
 #: The blocks of Fig. 2 and the names of the systems in each (rendered as clusters).
 BLOCKS = {
     "human": ("human_force", "force_sensor"),
-    "outer_loop": ("trajectory_reshaper", "impedance_model", "joint_reference"),
+    "outer_loop": ("trajectory_reshaper", "impedance_model_inputs", "impedance_model",
+                   "impedance_model_outputs", "joint_reference"),
     "inner_loop": ("encoders", "interaction_torque", "controller", "actuators",
                    "actuator_faults"),
     "exoskeleton": ("plant", "scene_graph", "handle_force", "minus_f_dis", "joint_stops",
@@ -161,15 +162,13 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
     reshaper = builder.AddNamedSystem(
         "trajectory_reshaper",
         TrajectoryReshaper(scenario.reshaping, desired, scenario.duration, scenario.source))
-    impedance = builder.AddNamedSystem(
-        "impedance_model",
-        ImpedanceModel(scenario.impedance, desired(0.0)[0], scenario.source))
+    impedance = AddImpedanceModel(builder, scenario.impedance, desired(0.0)[0],
+                                  scenario.source)
     joints = builder.AddNamedSystem("joint_reference", JointReference(kinematics))
     builder.Connect(force.F_measured, reshaper.GetInputPort("F_h"))
-    builder.Connect(force.F_measured, impedance.GetInputPort("F_h"))
-    builder.Connect(reshaper.GetOutputPort("desired"), impedance.GetInputPort("desired"))
-    builder.Connect(impedance.GetOutputPort("reference"),
-                    joints.GetInputPort("task_reference"))
+    builder.Connect(force.F_measured, impedance.F_h)
+    builder.Connect(reshaper.GetOutputPort("desired"), impedance.desired)
+    builder.Connect(impedance.reference, joints.GetInputPort("task_reference"))
 
     # inner_loop: τ_e = Jᵀ F_measured, the BLF adaptive controller, actuator saturation.
     interaction = builder.AddNamedSystem("interaction_torque", InteractionTorque(kinematics))
@@ -208,8 +207,7 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
     }
     for name in ("x_d", "xdot_d", "residual", "gap", "latch_time"):
         exports[name] = reshaper.GetOutputPort(name)
-    for name in ("x_r", "xdot_r"):
-        exports[name] = impedance.GetOutputPort(name)
+    exports["x_r"], exports["xdot_r"] = impedance.x_r, impedance.xdot_r
     for name in ("q_r", "qdot_r", "joint_reference"):
         exports[name] = joints.GetOutputPort(name)
     for name in ("diagnostics", "adaptive_state", "adaptive_state_derivative"):

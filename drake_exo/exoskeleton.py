@@ -19,7 +19,10 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import SpatialInertia, UnitInertia
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.symbolic import MakeVectorVariable, if_then_else
+from pydrake.symbolic import max as symbolic_max
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import SymbolicVectorSystem
 
 from drake_exo import MODELS_DIR
 from drake_exo.config_io import ConfigError
@@ -37,6 +40,7 @@ __all__ = [
     "JointStops",
     "arm_geometry",
     "stop_torque",
+    "stop_torque_expressions",
 ]
 
 #: Joint names in generalized-coordinate order (shoulder flexion, elbow flexion).
@@ -183,23 +187,47 @@ def stop_torque(q: np.ndarray, qdot: np.ndarray, lower: np.ndarray, upper: np.nd
     return out
 
 
-class JointStops(LeafSystem):
-    """The mechanical stops (``stop_torque``) at the model's joint limits: input ``state``
-    [q; q̇], output ``generalized_force`` (n) [N·m], to be summed into the plant's applied
-    generalized force. Stateless."""
+def stop_torque_expressions(x, lower: np.ndarray, upper: np.ndarray,
+                            k: float = STOP_STIFFNESS, c: float = STOP_DAMPING) -> list:
+    """``stop_torque`` as symbolic expressions of x = [q; q̇] (a vector of Variables)."""
+    n = len(lower)
+    zero = 0.0 * x[0]
+    out = []
+    for i in range(n):
+        q, qdot = x[i], x[n + i]
+        above, below = q - upper[i], lower[i] - q
+        out.append(if_then_else(
+            above > 0, -symbolic_max(zero, k * above * (1.0 + c * qdot)),
+            if_then_else(below > 0, symbolic_max(zero, k * below * (1.0 - c * qdot)), zero)))
+    return out
+
+
+class JointStops(SymbolicVectorSystem):
+    """The mechanical stops (``stop_torque``) at the model's joint limits: input [q; q̇],
+    output the generalized force τ_s (n) [N·m], to be summed into the plant's applied
+    generalized force. Its one continuous state is the work the arm has done on the stops,
+    ∫ −τ_sᵀq̇ dt [J] (zero until a stop is touched; what is left of it after a contact is
+    the energy the stops' damping dissipated).
+
+    A ``SymbolicVectorSystem`` of ``stop_torque_expressions``: Drake evaluates it in C++ at
+    every derivative evaluation, where a Python LeafSystem cost about 8 % of one. (The state
+    is also what lets it sit in a continuous diagram: Drake 1.51's SymbolicVectorSystem
+    without state aborts when a Diagram asks it for its time derivatives.)"""
 
     def __init__(self, geometry: ArmGeometry, stiffness: float = STOP_STIFFNESS,
                  damping: float = STOP_DAMPING):
-        super().__init__()
         n = len(JOINTS)
-        self._lower, self._upper = geometry.position_lower, geometry.position_upper
+        lower = np.asarray(geometry.position_lower, dtype=float)
+        upper = np.asarray(geometry.position_upper, dtype=float)
+        x = MakeVectorVariable(2 * n, "x")
+        work = MakeVectorVariable(1, "stop_work")
+        torque = stop_torque_expressions(x, lower, upper, float(stiffness), float(damping))
+        power = -sum(torque[i] * x[n + i] for i in range(n))
+        super().__init__(state=work, input=x, dynamics=[power], output=torque)
+        self._lower, self._upper = lower, upper
         self._k, self._c = float(stiffness), float(damping)
-        self._state = self.DeclareVectorInputPort("state", 2 * n)
-        self.DeclareVectorOutputPort(
-            "generalized_force", n,
-            lambda context, out: out.SetFromVector(self.torque(self._state.Eval(context))),
-            prerequisites_of_calc={self._state.ticket()})
 
     def torque(self, x: np.ndarray) -> np.ndarray:
+        """``stop_torque`` at x = [q; q̇] (numpy; what the system outputs)."""
         n = len(JOINTS)
         return stop_torque(x[:n], x[n:], self._lower, self._upper, self._k, self._c)

@@ -3,16 +3,23 @@
 The compliant reference x_r is the state of a mass-spring-damper (diagonal M, D, K per task
 axis) driven by the measured human force and anchored to the (reshaped) desired trajectory.
 At rest under a constant push it sits at x_d + K⁻¹F_h.
+
+(8) is linear and time-invariant, so the block is Drake's ``LinearSystem`` (C++) with the
+matrices of ``impedance_matrices``: a Python LeafSystem here cost two callbacks at every
+derivative evaluation of the closed loop. ``AddImpedanceModel`` adds it with a
+``Multiplexer`` in front ([desired; F_h] → u) and a ``Demultiplexer`` behind (y → x_r, ẋ_r,
+ẍ_r), and returns the named ports.
 """
 
 import dataclasses
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
+from pydrake.systems.primitives import Demultiplexer, LinearSystem, Multiplexer
 
 from drake_exo.config_io import ConfigError, check_positive
 
-__all__ = ["ImpedanceConfig", "ImpedanceModel"]
+__all__ = ["AddImpedanceModel", "ImpedanceConfig", "ImpedanceModel", "impedance_matrices"]
 
 
 @dataclasses.dataclass
@@ -33,82 +40,99 @@ class ImpedanceConfig:
             check_positive(source, f"impedance.{name}", value)
 
 
-class ImpedanceModel(LeafSystem):
-    """Inputs ``desired`` = [x_d; ẋ_d; ẍ_d] (6) and ``F_h`` (2) → outputs ``reference`` =
-    [x_r; ẋ_r; ẍ_r] (6) and each part alone, ``x_r``, ``xdot_r``, ``xddot_r`` (2 each), per (8).
+def impedance_matrices(config: ImpedanceConfig) -> tuple[np.ndarray, ...]:
+    """(A, B, C, D) of (8) as the LTI system ẋ = Ax + Bu, y = Cx + Du with state
+    x = [x_r; ẋ_r] (4), input u = [x_d; ẋ_d; ẍ_d; F_h] (8) and output y = [x_r; ẋ_r; ẍ_r] (6):
 
-    Continuous state [x_r; ẋ_r] (4), starting at ``initial_position`` [m] and at rest.
-    x_r and ẋ_r are state outputs; ẍ_r has direct feedthrough from every input. With
-    ``enabled = False`` the model is bypassed: the outputs are x_d, ẋ_d, ẍ_d.
+        ẍ_r = ẍ_d + M⁻¹(F_h − D(ẋ_r − ẋ_d) − K(x_r − x_d))        (8)
+
+    With ``enabled = False`` the model is bypassed: y = [x_d; ẋ_d; ẍ_d] and x is constant.
     """
+    A, B = np.zeros((4, 4)), np.zeros((4, 8))
+    C, D = np.zeros((6, 4)), np.zeros((6, 8))
+    if not config.enabled:
+        D[:, :6] = np.eye(6)
+        return A, B, C, D
+    inv_m = 1.0 / np.asarray(config.inertia, dtype=float)
+    mk = np.diag(inv_m * np.asarray(config.stiffness, dtype=float))
+    md = np.diag(inv_m * np.asarray(config.damping, dtype=float))
+    I2 = np.eye(2)
+    acceleration_x = np.block([-mk, -md])                      # ∂ẍ_r/∂[x_r; ẋ_r]
+    acceleration_u = np.block([mk, md, I2, np.diag(inv_m)])    # ∂ẍ_r/∂[x_d; ẋ_d; ẍ_d; F_h]
+    A[:2, 2:] = I2
+    A[2:] = acceleration_x
+    B[2:] = acceleration_u
+    C[:4] = np.eye(4)
+    C[4:] = acceleration_x
+    D[4:] = acceleration_u
+    return A, B, C, D
 
-    def __init__(self, config: ImpedanceConfig, initial_position: np.ndarray,
-                 source: str = "<impedance>"):
-        LeafSystem.__init__(self)
-        config.validate(source)
-        self._enabled = config.enabled
-        self._inv_m = 1.0 / np.asarray(config.inertia, dtype=float)
-        self._d = np.asarray(config.damping, dtype=float)
-        self._k = np.asarray(config.stiffness, dtype=float)
-        self._gains = (tuple(self._inv_m.tolist()), tuple(self._d.tolist()),
-                       tuple(self._k.tolist()))
-        x0 = np.asarray(initial_position, dtype=float)
-        if x0.shape != (2,):
-            raise ValueError(f"initial_position must have 2 entries, got {initial_position}")
-        self.DeclareContinuousState(BasicVector(np.concatenate([x0, np.zeros(2)])), 2, 2, 0)
-        #: [x_d; ẋ_d; ẍ_d] in one port: one crossing per evaluation instead of three.
-        self._desired = self.DeclareVectorInputPort("desired", 6)
-        self._f_h = self.DeclareVectorInputPort("F_h", 2)
-        if self._enabled:
-            state = {self.xc_ticket()}
-            inputs = {self.xc_ticket(), self.all_input_ports_ticket()}
-            # [x_r; ẋ_r; ẍ_r] with ẍ_r of (8): computed once per context in this port's
-            # cache; the xddot_r output and the time derivatives read it.
-            self._reference = self.DeclareVectorOutputPort(
-                "reference", 6, self._calc_reference, prerequisites_of_calc=inputs)
-            self.DeclareVectorOutputPort(
-                "x_r", 2, lambda c, o: o.SetFromVector(self._state(c)[:2]),
-                prerequisites_of_calc=state)
-            self.DeclareVectorOutputPort(
-                "xdot_r", 2, lambda c, o: o.SetFromVector(self._state(c)[2:]),
-                prerequisites_of_calc=state)
-            self.DeclareVectorOutputPort(
-                "xddot_r", 2, lambda c, o: o.SetFromVector(self._reference.Eval(c)[4:]),
-                prerequisites_of_calc=inputs)
-        else:
-            self.DeclareVectorOutputPort(
-                "reference", 6, lambda c, o: o.SetFromVector(self._desired.Eval(c)),
-                prerequisites_of_calc={self._desired.ticket()})
-            for k, name in enumerate(("x_r", "xdot_r", "xddot_r")):
-                self.DeclareVectorOutputPort(
-                    name, 2, lambda c, o, k=k: o.SetFromVector(
-                        self._desired.Eval(c)[2 * k:2 * k + 2]),
-                    prerequisites_of_calc={self._desired.ticket()})
 
-    @staticmethod
-    def _state(context) -> np.ndarray:
-        """[x_r; ẋ_r], a read-only view of the context's state."""
-        return context.get_continuous_state_vector().get_value()
+@dataclasses.dataclass
+class ImpedanceModel:
+    """The impedance block as ``AddImpedanceModel`` wired it: the LinearSystem of (8)
+    (``system``, continuous state [x_r; ẋ_r]) between its ``inputs`` (Multiplexer) and
+    ``outputs`` (Demultiplexer). Input ports ``desired`` = [x_d; ẋ_d; ẍ_d] (6) and ``F_h``
+    (2); output ports ``reference`` = [x_r; ẋ_r; ẍ_r] (6) and ``x_r``, ``xdot_r``,
+    ``xddot_r`` (2 each). Only ẍ_r depends on the inputs (x_r, ẋ_r are state), though Drake
+    sees the LinearSystem's single output as feedthrough."""
 
-    def _acceleration(self, context) -> np.ndarray:
-        """ẍ_r = ẍ_d + M⁻¹(F_h − D(ẋ_r − ẋ_d) − K(x_r − x_d)), from (8), per task axis
-        (scalar arithmetic: numpy's per-call cost would dominate on 2-vectors)."""
-        x_r0, x_r1, v_r0, v_r1 = self._state(context).tolist()
-        x_d0, x_d1, v_d0, v_d1, a_d0, a_d1 = self._desired.Eval(context).tolist()
-        f0, f1 = self._f_h.Eval(context).tolist()
-        (m0, m1), (d0, d1), (k0, k1) = self._gains
-        return np.array([a_d0 + m0 * (f0 - d0 * (v_r0 - v_d0) - k0 * (x_r0 - x_d0)),
-                         a_d1 + m1 * (f1 - d1 * (v_r1 - v_d1) - k1 * (x_r1 - x_d1))])
+    system: LinearSystem
+    inputs: Multiplexer
+    outputs: Demultiplexer
+    enabled: bool
 
-    def _calc_reference(self, context, output: BasicVector) -> None:
-        out = output.get_mutable_value()
-        out[:4] = self._state(context)
-        out[4:] = self._acceleration(context)
+    @property
+    def desired(self) -> InputPort:
+        return self.inputs.get_input_port(0)
 
-    def DoCalcTimeDerivatives(self, context, derivatives):
-        if not self._enabled:
-            derivatives.get_mutable_vector().SetZero()
-            return
-        out = derivatives.get_mutable_vector().get_mutable_value()
-        out[:2] = self._state(context)[2:]
-        out[2:] = self._reference.Eval(context)[4:]
+    @property
+    def F_h(self) -> InputPort:
+        return self.inputs.get_input_port(1)
+
+    @property
+    def reference(self) -> OutputPort:
+        return self.system.get_output_port()
+
+    @property
+    def x_r(self) -> OutputPort:
+        return self.outputs.get_output_port(0)
+
+    @property
+    def xdot_r(self) -> OutputPort:
+        return self.outputs.get_output_port(1)
+
+    @property
+    def xddot_r(self) -> OutputPort:
+        return self.outputs.get_output_port(2)
+
+    def state(self, root_context) -> np.ndarray:
+        """[x_r; ẋ_r] [m, m/s] in the diagram's context (a copy); constant when disabled."""
+        return self.system.GetMyContextFromRoot(root_context).get_continuous_state_vector() \
+            .CopyToVector()
+
+    def position(self, root_context) -> np.ndarray:
+        """x_r [m] in the diagram's context: read from the state (no evaluation of the
+        upstream blocks), or x_d through the outputs when the model is disabled."""
+        if self.enabled:
+            return self.state(root_context)[:2]
+        return self.x_r.Eval(self.outputs.GetMyContextFromRoot(root_context))
+
+
+def AddImpedanceModel(builder: DiagramBuilder, config: ImpedanceConfig,
+                      initial_position: np.ndarray, source: str = "<impedance>",
+                      name: str = "impedance_model") -> ImpedanceModel:
+    """Adds (8) to ``builder`` as systems ``name`` (the LinearSystem), ``name + "_inputs"``
+    and ``name + "_outputs"``. The state starts at ``initial_position`` [m], at rest."""
+    config.validate(source)
+    x0 = np.asarray(initial_position, dtype=float)
+    if x0.shape != (2,):
+        raise ValueError(f"initial_position must have 2 entries, got {initial_position}")
+    system = builder.AddNamedSystem(name, LinearSystem(*impedance_matrices(config)))
+    inputs = builder.AddNamedSystem(f"{name}_inputs", Multiplexer([6, 2]))
+    outputs = builder.AddNamedSystem(f"{name}_outputs", Demultiplexer([2, 2, 2]))
+    builder.Connect(inputs.get_output_port(), system.get_input_port())
+    builder.Connect(system.get_output_port(), outputs.get_input_port())
+    system.configure_default_state(np.concatenate([x0, np.zeros(2)]))
+    return ImpedanceModel(system=system, inputs=inputs, outputs=outputs,
+                          enabled=config.enabled)

@@ -83,6 +83,11 @@ class PdnnTrajectory:
     v: np.ndarray
     coefficients: np.ndarray
 
+    def __deepcopy__(self, memo) -> "PdnnTrajectory":
+        """Itself: frozen, and its arrays are never written after construction, so a copy
+        of the abstract state that holds it need not copy them."""
+        return self
+
     @classmethod
     def through(cls, t: np.ndarray, v: np.ndarray) -> "PdnnTrajectory":
         """The spline through samples ``v`` (K, 2, n) at times ``t`` (K,)."""

@@ -155,8 +155,7 @@ def simulate(scenario: Scenario, *, integrator: str | None = None,
     exo.plant.SetVelocities(plant_context, np.zeros(2))
 
     controller, plant, inverse = exo.controller, exo.plant, exo.kinematics.inverse
-    x_r_port = exo.impedance.GetOutputPort("x_r")
-    impedance_context = exo.impedance.GetMyContextFromRoot(context)
+    impedance = exo.impedance
     peak = {"z1": 0.0}
     broken: dict = {}
 
@@ -168,7 +167,7 @@ def simulate(scenario: Scenario, *, integrator: str | None = None,
         # z1 = q − q_r* with q_r* = Ω⁻¹(x_r), as JointReference computes it, but from the
         # impedance model's state: the controller's own z1 would cost a full evaluation of
         # the outer loop, since the integrator invalidates every cache at the next step.
-        z1 = plant.GetPositions(plant_context) - inverse(x_r_port.Eval(impedance_context))
+        z1 = plant.GetPositions(plant_context) - inverse(impedance.position(root_context))
         peak["z1"] = max(peak["z1"], math.sqrt(z1 @ z1))
         status = controller.barrier_check(root_context.get_time(), z1)
         if status.severity() == EventStatus.Severity.kFailed:

@@ -211,6 +211,14 @@ class ReshapingWindow:
     #: ‖F_h‖ > force_threshold at the last check (tracked with ``latch_on: onset``).
     pushing: bool = False
 
+    def __deepcopy__(self, memo) -> "ReshapingWindow":
+        """The window itself. A window is never changed in place (it is frozen, its arrays
+        are never written after the latch; a change is a new window by
+        ``dataclasses.replace``), so sharing is a copy. Drake copies the reshaper's abstract
+        state before every periodic check (``check_period``); a deep copy of the window and
+        its network trajectory was 4 % of the closed loop's time."""
+        return self
+
 
 class TrajectoryReshaper(LeafSystem):
     """F_h → reshaped [x_d; ẋ_d; ẍ_d] (``desired``, 6) and each part (2 each), PDNN residual

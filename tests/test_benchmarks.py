@@ -95,7 +95,7 @@ def test_reshaper_alone_inline_runs_at_its_rk3_stability_limit():
 def test_event_floor_is_the_sensor_sampling_at_the_closed_loops_state_size():
     r = bm.run_isolated(bm.event_floor_run, 120.0, duration=0.5)
     assert r["status"] == "ok", r
-    assert r["continuous_states"] == 1550
+    assert r["continuous_states"] == 1551  # 1,542 controller, 4 plant, 4 impedance, 1 stops
     assert r["event_periods"] == {"force_sensor": 0.005, "reshaper_check": 0.01}
     # Zero error estimates: one step per 5 ms sample (checks and the 0.01 s maximum step
     # coincide with samples), a few more where the 100 chunks of _advance end off the grid.

@@ -160,16 +160,15 @@ def test_barrier_monitor_sees_the_controllers_z1():
     context = simulator.get_mutable_context()
     plant_context = exo.plant.GetMyMutableContextFromRoot(context)
     exo.plant.SetPositions(plant_context, exo.q0 + np.array([0.04, -0.03]))
-    impedance_context = exo.impedance.GetMyContextFromRoot(context)
     controller_context = exo.controller.GetMyContextFromRoot(context)
     simulator.Initialize()
     for t in (0.0, 0.05, 0.2, 0.2):
         simulator.AdvanceTo(t)
         if t == 0.2:  # pull x_r off x_d, as a push would: z1 must follow x_r, not x_d
-            state = exo.impedance.GetMyMutableContextFromRoot(context)
+            state = exo.impedance.system.GetMyMutableContextFromRoot(context)
             state.SetContinuousState(state.get_continuous_state_vector().CopyToVector()
                                      + np.array([0.01, -0.01, 0.0, 0.0]))
-        x_r = exo.impedance.GetOutputPort("x_r").Eval(impedance_context)
+        x_r = exo.impedance.position(context)
         z1_monitor = exo.plant.GetPositions(plant_context) - exo.kinematics.inverse(x_r)
         z1 = exo.controller.values(controller_context).z1
         assert np.linalg.norm(z1) > 1e-3

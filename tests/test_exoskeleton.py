@@ -118,3 +118,33 @@ def test_ports_ready_to_connect():
     assert plant.get_actuation_input_port().size() == 2
     assert plant.get_applied_generalized_force_input_port().size() == 2
     assert plant.get_applied_spatial_force_input_port().get_name() == "applied_spatial_force"
+
+
+def test_joint_stops_system_outputs_stop_torque():
+    """The C++ (symbolic) stops system against the numpy ``stop_torque``, and that against
+    the Hunt–Crossley law written out: zero inside the range, −k δ (1 + c δ̇) past the upper
+    stop while that pushes back, never pulling (the max(0, ·))."""
+    from drake_exo.exoskeleton import STOP_DAMPING, STOP_STIFFNESS, JointStops, stop_torque
+
+    exo = AddExoskeletonPlant(DiagramBuilder(), SubjectConfig())
+    lower, upper = exo.geometry.position_lower, exo.geometry.position_upper
+    stops = JointStops(exo.geometry)
+    context = stops.CreateDefaultContext()
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        x = np.r_[rng.uniform(lower - 0.05, upper + 0.05), rng.normal(scale=3.0, size=2)]
+        stops.get_input_port().FixValue(context, x)
+        torque = stop_torque(x[:2], x[2:], lower, upper)
+        np.testing.assert_array_equal(stops.get_output_port().Eval(context), torque)
+        # its state is the work done on the stops: d/dt = −τ_sᵀq̇
+        np.testing.assert_allclose(stops.EvalTimeDerivatives(context).CopyToVector(),
+                                   [-torque @ x[2:]], rtol=1e-12, atol=0)
+    k, c = STOP_STIFFNESS, STOP_DAMPING
+    q = np.array([upper[0] + 0.01, lower[1] - 0.02])
+    np.testing.assert_allclose(stop_torque(q, np.array([0.5, 0.5]), lower, upper),
+                               [-k * 0.01 * (1 + c * 0.5), k * 0.02 * (1 - c * 0.5)],
+                               rtol=1e-12)
+    # Leaving the stop fast enough: k δ (1 + c δ̇) < 0 would pull; the stop gives 0 instead.
+    np.testing.assert_array_equal(stop_torque(q, np.array([-2.0, 2.0]), lower, upper), [0, 0])
+    np.testing.assert_array_equal(stop_torque(0.5 * (lower + upper), np.ones(2), lower,
+                                              upper), [0, 0])

@@ -183,7 +183,8 @@ def test_faults_off_add_no_system_and_no_state():
     names = {s.get_name() for s in exo.diagram.GetSystems()}
     assert names == {"plant", "scene_graph", "handle_force", "minus_f_dis", "human_force",
                      "force_sensor", "trajectory_reshaper", "impedance_model",
-                     "joint_reference", "interaction_torque", "controller", "actuators",
+                     "impedance_model_inputs", "impedance_model_outputs", "joint_reference",
+                     "interaction_torque", "controller", "actuators",
                      "disturbance", "joint_stops", "applied_generalized_force"}
     sensor = exo.diagram.GetSubsystemByName("force_sensor")
     assert sensor.CreateDefaultContext().get_discrete_state_vector().size() == 2

@@ -1,4 +1,5 @@
-"""ImpedanceModel (8) against the closed-form response of a damped second-order system."""
+"""The impedance model (8) against the closed-form response of a damped second-order system,
+and its LTI matrices against (8) written out."""
 
 import dataclasses
 
@@ -9,7 +10,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from drake_exo.config_io import ConfigError
-from drake_exo.impedance_model import ImpedanceConfig, ImpedanceModel
+from drake_exo.impedance_model import AddImpedanceModel, ImpedanceConfig, impedance_matrices
 
 X0 = np.array([0.30, -0.32])
 X_D = np.array([0.31, -0.30])
@@ -28,22 +29,25 @@ def _closed_form(m, d, k, e0, f, t):
 
 def _simulate(config, times):
     builder = DiagramBuilder()
-    model = builder.AddNamedSystem("impedance", ImpedanceModel(config, X0))
-    for name, value in (("desired", np.r_[X_D, np.zeros(4)]), ("F_h", F_H)):
+    model = AddImpedanceModel(builder, config, X0)
+    for port, value in ((model.desired, np.r_[X_D, np.zeros(4)]), (model.F_h, F_H)):
         source = builder.AddSystem(ConstantVectorSource(value))
-        builder.Connect(source.get_output_port(), model.GetInputPort(name))
+        builder.Connect(source.get_output_port(), port)
     simulator = Simulator(builder.Build())
     ApplySimulatorConfig(SimulatorConfig(integration_scheme="runge_kutta5", accuracy=1e-10,
                                          max_step_size=0.01), simulator)
-    ctx = model.GetMyContextFromRoot(simulator.get_mutable_context())
+    root = simulator.get_mutable_context()
+    out_ctx = model.outputs.GetMyContextFromRoot(root)
     positions, accelerations = [], []
     for t in times:
         simulator.AdvanceTo(t)
-        positions.append(model.GetOutputPort("x_r").Eval(ctx).copy())
-        accelerations.append(model.GetOutputPort("xddot_r").Eval(ctx).copy())
-        parts = [model.GetOutputPort(name).Eval(ctx) for name in ("x_r", "xdot_r", "xddot_r")]
-        np.testing.assert_array_equal(model.GetOutputPort("reference").Eval(ctx),
-                                      np.concatenate(parts))
+        positions.append(model.x_r.Eval(out_ctx).copy())
+        accelerations.append(model.xddot_r.Eval(out_ctx).copy())
+        np.testing.assert_array_equal(positions[-1], model.position(root))
+        parts = [port.Eval(out_ctx) for port in (model.x_r, model.xdot_r, model.xddot_r)]
+        np.testing.assert_array_equal(
+            model.reference.Eval(model.system.GetMyContextFromRoot(root)),
+            np.concatenate(parts))
     return np.array(positions), np.array(accelerations)
 
 
@@ -64,30 +68,41 @@ def test_constant_push_follows_the_closed_form_and_settles_at_k_inverse_f(dampin
         / np.array(config.inertia), rtol=1e-12)
 
 
-def test_feedthrough_only_into_the_acceleration():
-    model = ImpedanceModel(ImpedanceConfig(), X0)
-    names = [model.get_output_port(i).get_name() for i in range(4)]
-    assert names == ["reference", "x_r", "xdot_r", "xddot_r"]
-    for j in (1, 2):
-        assert not any(model.HasDirectFeedthrough(i, j) for i in range(2))
-    assert all(model.HasDirectFeedthrough(i, j) for i in range(2) for j in (0, 3))
+def test_matrices_are_8_written_out():
+    """y = Cx + Du and ẋ = Ax + Bu against ẍ_r = ẍ_d + M⁻¹(F_h − D(ẋ_r − ẋ_d) − K(x_r − x_d))
+    evaluated term by term at random points."""
+    config = ImpedanceConfig(inertia=[2.0, 3.0], damping=[60.0, 10.0], stiffness=[400.0, 90.0])
+    A, B, C, D = impedance_matrices(config)
+    m, d, k = (np.array(v) for v in (config.inertia, config.damping, config.stiffness))
+    rng = np.random.default_rng(8)
+    for _ in range(5):
+        x, u = rng.normal(size=4), rng.normal(size=8)
+        x_r, v_r, x_d, v_d, a_d, f = x[:2], x[2:], u[:2], u[2:4], u[4:6], u[6:]
+        acceleration = a_d + (f - d * (v_r - v_d) - k * (x_r - x_d)) / m          # (8)
+        np.testing.assert_allclose(A @ x + B @ u, np.r_[v_r, acceleration], rtol=1e-14)
+        np.testing.assert_allclose(C @ x + D @ u, np.r_[x_r, v_r, acceleration], rtol=1e-14)
 
 
 def test_disabled_model_passes_the_desired_trajectory():
-    model = ImpedanceModel(ImpedanceConfig(enabled=False), X0)
-    ctx = model.CreateDefaultContext()
+    builder = DiagramBuilder()
+    model = AddImpedanceModel(builder, ImpedanceConfig(enabled=False), X0)
     desired = np.r_[X_D, 0.1, 0.2, -1.0, 2.0]
-    model.GetInputPort("desired").FixValue(ctx, desired)
-    model.GetInputPort("F_h").FixValue(ctx, F_H)
-    for k, out in enumerate(("x_r", "xdot_r", "xddot_r")):
-        np.testing.assert_array_equal(model.GetOutputPort(out).Eval(ctx),
-                                      desired[2 * k:2 * k + 2])
-    np.testing.assert_array_equal(model.GetOutputPort("reference").Eval(ctx), desired)
+    for port, value in ((model.desired, desired), (model.F_h, F_H)):
+        builder.Connect(builder.AddSystem(ConstantVectorSource(value)).get_output_port(), port)
+    diagram = builder.Build()
+    root = diagram.CreateDefaultContext()
+    out_ctx = model.outputs.GetMyContextFromRoot(root)
+    for k, port in enumerate((model.x_r, model.xdot_r, model.xddot_r)):
+        np.testing.assert_array_equal(port.Eval(out_ctx), desired[2 * k:2 * k + 2])
+    np.testing.assert_array_equal(model.position(root), X_D)
+    derivatives = diagram.AllocateTimeDerivatives()
+    diagram.CalcTimeDerivatives(root, derivatives)
+    np.testing.assert_array_equal(derivatives.CopyToVector(), np.zeros(4))
 
 
 @pytest.mark.parametrize("field", ["inertia", "damping", "stiffness"])
 def test_nonpositive_parameters_are_rejected_by_name(field):
     config = dataclasses.replace(ImpedanceConfig(), **{field: [1.0, 0.0]})
     with pytest.raises(ConfigError, match="> 0") as info:
-        ImpedanceModel(config, X0, source="s.yaml")
+        AddImpedanceModel(DiagramBuilder(), config, X0, source="s.yaml")
     assert info.value.field == f"impedance.{field}"
