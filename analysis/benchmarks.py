@@ -57,7 +57,8 @@ def _print_b1(b1):
                   f"{r['stats']['steps']:8d} {evals:12d} {1e6 * r['wall_s'] / evals:8.1f} "
                   f"{r['peak_rss_mb']:12.0f}")
     print(f"  wall ratio closed loop / floor: {_fmt(b1.get('wall_ratio_to_floor'), '.1f')} "
-          f"(peak RSS: the child process's ru_maxrss)")
+          f"(peak RSS: the child process's ru_maxrss; at the end of the run itself, before "
+          f"the benchmark's post-processing: {_fmt(run.get('run_peak_rss_mb'), '.0f')} MB)")
     print(f"  barrier: max ‖z1‖ = {run['max_z1_norm']:.4f} < k_d = {run['k_d']} "
           f"({'ok' if run['barrier_ok'] else 'BROKEN'}); settling criterion, gap <= 2 % "
           f"{run['settling_time']} s after each latch "

@@ -178,6 +178,8 @@ def _sim_run(progress, scenario, overrides, integrator, accuracy, duration):
     start, cpu = time.perf_counter(), time.process_time()
     result = simulate(sc, integrator=integrator, accuracy=accuracy, duration=duration)
     wall_total, cpu_total = time.perf_counter() - start, time.process_time() - cpu
+    # The run's own peak (the child's ``peak_rss_mb`` also counts this post-processing).
+    run_peak_rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     progress.value = result.stats["sim_time_s"]
     summary = summarize(result)
     s = result.signals
@@ -200,11 +202,11 @@ def _sim_run(progress, scenario, overrides, integrator, accuracy, duration):
         pdnn_max_gap_ok=bool(summary["pdnn_max_gap"] <= SETTLING["gap_within"]),
         settling_time=sc.reshaping.settling_time, windows=len(latches),
         settling=report, settling_ok=all(r["ok"] for r in report),
-        latch_times_list=[float(x) for x in latches],
-        t=s["t"].tolist(), q=s["state"][:, :2].tolist(),
-        t_adaptive=s["t_adaptive"].tolist(),
+        latch_times_list=[float(x) for x in latches], run_peak_rss_mb=run_peak_rss_mb,
+        # arrays (not lists: a list of the weights alone cost the child ~20 MB more)
+        t=s["t"].copy(), q=s["state"][:, :2].copy(), t_adaptive=s["t_adaptive"].copy(),
         weights=s["adaptive_state"][:, :result.exo.controller.state_slices["W_d"].stop]
-        .tolist())
+        .copy())
 
 
 class _PD:

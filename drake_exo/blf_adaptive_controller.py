@@ -417,8 +417,9 @@ class BLFAdaptiveController(LeafSystem):
         #: Γ per column of Ŵ_D, Ŵ_C, Ŵ_G, Ŵ_d for blf.adapt_all.
         self._law_gains = tuple(self._gains[k][0] for k in "DCGd")
         self._zeros = np.zeros(_N)
+        self._lattice_DG, self._lattice_C, self._lattice_d = (
+            lattice.params for lattice in (self.lattice_DG, self.lattice_C, self.lattice_d))
         self._sign_width = float(c.sign_width)
-        self._neg_limits = -self.effort_limits
         self._use_observer = bool(c.observer)
         # (slice, shape) of each weight block and the slices of the filter states, looked
         # up once here instead of at every evaluation.
@@ -459,28 +460,27 @@ class BLFAdaptiveController(LeafSystem):
 
     def _compute(self, v: _Values, x: np.ndarray, y: np.ndarray, q_r, qdot_r, qddot_r,
                  tau_e) -> None:
-        (sl_D, sh_D), (sl_C, sh_C), (sl_G, sh_G), (sl_d, sh_d) = self._blocks
+        (sl_D, _), (sl_C, _), (sl_G, _), (sl_d, _) = self._blocks
         qd = y[_N:]
         z1, z1dot, alpha1, alpha1dot, z2, csc2 = blf.tracking_terms(
             y[:_N], qd, q_r, qdot_r, qddot_r, self.k_d, self.K1)
         qdd_f = (qd - x[self._sl_v]) * (1.0 / self.T_f)
-        S_DG = self.lattice_DG.features(np.concatenate((y, z1)))   # Z_D = Z_G = [q, q̇, z1]
-        S_C = self.lattice_C.features(np.concatenate((y, qdd_f, z1)))  # [q, q̇, q̈_f, z1]
-        M_hat = (S_DG @ x[sl_D].reshape(sh_D)).reshape(_N, _N)   # (49)
-        C_hat = (S_C @ x[sl_C].reshape(sh_C)).reshape(_N, _N)    # (50)
-        G_hat = S_DG @ x[sl_G].reshape(sh_G)                      # (51)
+        # Z_D = Z_G = [q, q̇, z1], Z_C = [q, q̇, q̈_f, z1] (Sec. V); (49)-(51)
+        S_DG, S_C, M_hat, C_hat, G_hat = blf.network_estimates(
+            y, z1, qdd_f, x[sl_D], x[sl_C], x[sl_G], self._lattice_DG, self._lattice_C)
         f_hat = (blf.observer_output(x[self._sl_z], qd, self.K_d) if self._use_observer
-                 else np.zeros(_N))
+                 else self._zeros)
         tau = blf.control_torque(z1, z2, csc2, self.K2, self.Kr, M_hat, C_hat, G_hat,
-                                 alpha1, alpha1dot, f_hat, tau_e, self._sign_width)
-        tau_a = np.minimum(np.maximum(tau, self._neg_limits), self.effort_limits)
-        S_d = self.lattice_d.features(np.concatenate((y, tau_a)))  # Z_d = [q, q̇, τ_a]
+                                 alpha1, alpha1dot, f_hat, tau_e, self._sign_width)  # (43)
+        # Z_d = [q, q̇, τ_a]; Ŵ_dᵀS_d (52)
+        tau_a, S_d, Wd_S, residual = blf.disturbance_terms(
+            y, tau, self.effort_limits, x[sl_d], x[self._sl_u], qdd_f, M_hat, C_hat, G_hat,
+            qd, self._lattice_d)
         v.z1, v.z1dot, v.z2, v.alpha1, v.alpha1dot, v.qdd_f = z1, z1dot, z2, alpha1, \
             alpha1dot, qdd_f
         v.S_DG, v.S_C, v.S_d, v.M_hat, v.C_hat, v.G_hat = S_DG, S_C, S_d, M_hat, C_hat, G_hat
         v.f_hat, v.tau, v.tau_applied, v.tau_e, v.qdot, v.x = f_hat, tau, tau_a, tau_e, qd, x
-        v.Wd_S = S_d @ x[sl_d].reshape(sh_d)                      # (52)
-        v.residual = x[self._sl_u] - (M_hat @ qdd_f + C_hat @ qd + G_hat)
+        v.Wd_S, v.residual = Wd_S, residual
 
     def _inputs(self, context):
         r = self._reference.Eval(context)

@@ -29,6 +29,8 @@ import math
 import numpy as np
 from numba import njit
 
+from drake_exo.rbf import LATTICE_TYPE, lattice_features
+
 __all__ = [
     "BARRIER_CAP",
     "BarrierError",
@@ -45,6 +47,8 @@ __all__ = [
     "check_initial_barrier",
     "control_law",
     "control_torque",
+    "disturbance_terms",
+    "network_estimates",
     "observer_derivative",
     "observer_output",
     "smooth_sign",
@@ -181,6 +185,74 @@ def tracking_terms(q: np.ndarray, qdot: np.ndarray, q_r: np.ndarray, qdot_r: np.
         alpha1dot[i] = qddot_r[i] - su2 * K1[i] * z1dot[i] - c * K1[i] * z1[i]
     z2 = qdot - alpha1                                                              # (31)
     return z1, z1dot, alpha1, alpha1dot, z2, 1.0 / su2
+
+
+@njit(f"Tuple((float64[:], float64[:], float64[:, :], float64[:, :], float64[:]))("
+      f"{_VEC}, {_VEC}, {_VEC}, {_VEC}, {_VEC}, {_VEC}, {LATTICE_TYPE}, {LATTICE_TYPE})",
+      cache=True)
+def network_estimates(state: np.ndarray, z1: np.ndarray, qdd_f: np.ndarray, W_D: np.ndarray,
+                      W_C: np.ndarray, W_G: np.ndarray, lattice_DG: tuple,
+                      lattice_C: tuple):
+    """The features and the model estimates of (49)-(51) in one compiled pass:
+    S_D = S_G = S([q, q̇, z1]) and S_C = S([q, q̇, q̈_f, z1]) (Sec. V; ``lattice_*`` are
+    ``RBFLattice.params``), M̂ = Ŵ_DᵀS_D (49), Ĉ = Ŵ_CᵀS_C (50) (n × n, the column layouts
+    of the module docstring, flat row-major) and Ĝ = Ŵ_GᵀS_G (51) (n,).
+    ``state`` is [q; q̇]. Returns (S_DG, S_C, M̂, Ĉ, Ĝ)."""
+    n = z1.shape[0]
+    Z = np.empty(3 * n)
+    Z[:2 * n] = state
+    Z[2 * n:] = z1
+    S_DG = lattice_features(Z, *lattice_DG)
+    Z_C = np.empty(4 * n)
+    Z_C[:2 * n] = state
+    Z_C[2 * n:3 * n] = qdd_f
+    Z_C[3 * n:] = z1
+    S_C = lattice_features(Z_C, *lattice_C)
+    M_hat = np.zeros((n, n))
+    C_hat = np.zeros((n, n))
+    G_hat = np.zeros(n)
+    nn = n * n
+    for r in range(S_DG.shape[0]):
+        s = S_DG[r]
+        for i in range(n):
+            G_hat[i] += s * W_G[r * n + i]
+            for k in range(n):
+                M_hat[i, k] += s * W_D[r * nn + i * n + k]
+    for r in range(S_C.shape[0]):
+        s = S_C[r]
+        for i in range(n):
+            for k in range(n):
+                C_hat[i, k] += s * W_C[r * nn + i * n + k]
+    return S_DG, S_C, M_hat, C_hat, G_hat
+
+
+@njit(f"Tuple(({_VEC}, {_VEC}, {_VEC}, {_VEC}))({_VEC}, {_VEC}, {_VEC}, {_VEC}, {_VEC}, "
+      f"{_VEC}, float64[:, :], float64[:, :], {_VEC}, {_VEC}, {LATTICE_TYPE})", cache=True)
+def disturbance_terms(state: np.ndarray, tau: np.ndarray, effort_limits: np.ndarray,
+                      W_d: np.ndarray, u_f: np.ndarray, qdd_f: np.ndarray, M_hat: np.ndarray,
+                      C_hat: np.ndarray, G_hat: np.ndarray, qdot: np.ndarray,
+                      lattice_d: tuple):
+    """What the observer (44) and its surrogate need, in one compiled pass: the applied
+    torque τ_a = sat(τ) (the actuators' limits), S_d = S([q, q̇, τ_a]), Ŵ_dᵀS_d (52) and the
+    model residual u_f − (M̂ q̈_f + Ĉ q̇ + Ĝ) of the filtered torque u_f. Returns
+    (τ_a, S_d, Ŵ_dᵀS_d, residual)."""
+    n = tau.shape[0]
+    tau_a = np.empty(n)
+    Z = np.empty(3 * n)
+    Z[:2 * n] = state
+    for i in range(n):
+        tau_a[i] = min(max(tau[i], -effort_limits[i]), effort_limits[i])
+        Z[2 * n + i] = tau_a[i]
+    S_d = lattice_features(Z, *lattice_d)
+    Wd_S = np.zeros(n)
+    for r in range(S_d.shape[0]):
+        for i in range(n):
+            Wd_S[i] += S_d[r] * W_d[r * n + i]
+    residual = u_f - G_hat
+    for i in range(n):
+        for k in range(n):
+            residual[i] -= M_hat[i, k] * qdd_f[k] + C_hat[i, k] * qdot[k]
+    return tau_a, S_d, Wd_S, residual
 
 
 def observer_output(z_hat: np.ndarray, qdot: np.ndarray, K_d: np.ndarray) -> np.ndarray:

@@ -211,10 +211,13 @@ class ForceSensor(LeafSystem):
             if config.faults.active:
                 self._declare_faults(config.faults, period)
                 return
+            # Two groups: the filter state y_k, and F_measured = deadband(y_k), computed at
+            # the sample, so the output is a (C++) state output port, read at every
+            # derivative evaluation without a Python callback.
             self.DeclareDiscreteState(2)
+            held = self.DeclareDiscreteState(2)
             self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._sample)
-            self.DeclareVectorOutputPort("F_measured", 2, self._calc_held,
-                                         prerequisites_of_calc={self.xd_ticket()})
+            self.DeclareStateOutputPort("F_measured", held)
             return
 
         # Discrete state: the held noise sample n_k.
@@ -254,8 +257,9 @@ class ForceSensor(LeafSystem):
 
     def _sample(self, context, discrete_state) -> None:
         u = self._input.Eval(context) + self._bias + self._noise_at(self._index(context))
-        y = context.get_discrete_state_vector().value()
-        discrete_state.set_value(self._a * y + (1.0 - self._a) * u)
+        y = self._a * context.get_discrete_state(0).value() + (1.0 - self._a) * u
+        discrete_state.set_value(0, y)
+        discrete_state.set_value(1, deadband(y, self._width))
 
     # --- faults (sampled only; declared only when a fault is on) ---------------------------
 
@@ -324,10 +328,6 @@ class ForceSensor(LeafSystem):
     def _calc_filtered(self, context, output: BasicVector) -> None:
         y = context.get_continuous_state_vector().CopyToVector()
         output.SetFromVector(deadband(y, self._width))
-
-    def _calc_held(self, context, output: BasicVector) -> None:
-        output.SetFromVector(deadband(context.get_discrete_state_vector().value(),
-                                      self._width))
 
     def _calc_direct(self, context, output: BasicVector) -> None:
         output.SetFromVector(deadband(self._raw(context), self._width))

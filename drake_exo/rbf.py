@@ -11,9 +11,9 @@ width of each input's range: Z̄ ∈ [−1, 1] on the range. The centres form a 
 one width η (in scaled units). In physical units this is (3) with a diagonal metric.
 
 On such a lattice each node is a product over dimensions,
-S_j = Π_k exp(−(Z̄_k − σ_jk)² / η²), so S is computed from g per-dimension terms and one
-(l × g) matrix product instead of l distances; and ‖S‖ (a Kronecker product of the
-per-dimension vectors) factorizes, which gives the bound ζ of (4) exactly.
+S_j = Π_k exp(−(Z̄_k − σ_jk)² / η²), so S is the Kronecker product of g per-dimension
+vectors: Σp exponentials and l products instead of l exponentials; and ‖S‖ factorizes,
+which gives the bound ζ of (4) exactly.
 """
 
 import itertools
@@ -22,7 +22,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["RBFLattice", "gaussian_rbf", "lattice_features"]
+__all__ = ["LATTICE_TYPE", "RBFLattice", "gaussian_rbf", "lattice_features"]
 
 
 def gaussian_rbf(Z: np.ndarray, centres: np.ndarray, widths: np.ndarray | float) -> np.ndarray:
@@ -31,27 +31,39 @@ def gaussian_rbf(Z: np.ndarray, centres: np.ndarray, widths: np.ndarray | float)
     return np.exp(-np.einsum("ij,ij->i", d, d) / np.asarray(widths, dtype=float) ** 2)
 
 
+#: numba type of ``RBFLattice.params``.
+LATTICE_TYPE = "Tuple((float64[:], float64[:], float64[:], int64[:], int64[:, :], float64))"
+
+
 # Compiled eagerly (explicit signature): see blf_control.control_torque.
 @njit("float64[:](float64[:], float64[:], float64[:], float64[:], int64[:], int64[:, :], float64)",
       cache=True)
 def lattice_features(Z: np.ndarray, mid: np.ndarray, inv_half: np.ndarray,
                      levels: np.ndarray, level_dim: np.ndarray, node_columns: np.ndarray,
                      inv_eta2: float) -> np.ndarray:
-    """S(Z) of (3) on a lattice: S_j = exp(−Σ_k (Z̄_k − σ_jk)² / η²) with Z̄ = (Z − m)/h, from
-    the squared distance of Z̄ to each lattice level (``levels``, of dimension ``level_dim``)
-    and, per node, the level it takes in each dimension (``node_columns``, (l, g))."""
-    d = np.empty(levels.shape[0])
+    """S(Z) of (3) on a lattice, as the Kronecker product of the per-dimension factors
+    e_k = exp(−(Z̄_k − c_k)² / η²) with Z̄ = (Z − m)/h: Σp exponentials (one per lattice
+    level, ``levels``, of dimension ``level_dim``, grouped by dimension) and l products,
+    instead of l exponentials. Node j is ``node_columns[j]`` (itertools.product order: the
+    last dimension varies fastest, which is the Kronecker order); only its size is used."""
+    factors = np.empty(levels.shape[0])
     for c in range(levels.shape[0]):
         k = level_dim[c]
         e = (Z[k] - mid[k]) * inv_half[k] - levels[c]
-        d[c] = e * e
-    nodes, dims = node_columns.shape
-    S = np.empty(nodes)
-    for j in range(nodes):
-        total = 0.0
-        for k in range(dims):
-            total += d[node_columns[j, k]]
-        S[j] = math.exp(-inv_eta2 * total)
+        factors[c] = math.exp(-inv_eta2 * e * e)
+    S = np.empty(node_columns.shape[0])
+    S[0] = 1.0
+    size, c = 1, 0
+    for k in range(node_columns.shape[1]):
+        p = 0
+        while c + p < levels.shape[0] and level_dim[c + p] == k:
+            p += 1
+        for i in range(size - 1, -1, -1):  # S ← S ⊗ e_k, in place from the back
+            s = S[i]
+            for m in range(p):
+                S[i * p + m] = s * factors[c + m]
+        size *= p
+        c += p
     return S
 
 
@@ -109,6 +121,13 @@ class RBFLattice:
         self._inv_eta2 = 1.0 / self.eta**2
         #: Column of ``_levels_flat`` that node j uses in dimension k, shape (l, g).
         self._node_columns = (offsets + self.index).astype(np.int64)
+
+    @property
+    def params(self) -> tuple:
+        """(m, 1/h, levels, level dims, node columns, 1/η²): what ``lattice_features`` takes
+        after Z (for compiled callers; the type is ``LATTICE_TYPE``)."""
+        return (self.mid, self._inv_half, self._levels_flat, self._level_dim,
+                self._node_columns, self._inv_eta2)
 
     def scale(self, Z: np.ndarray) -> np.ndarray:
         """Z̄ = (Z − m) / h."""

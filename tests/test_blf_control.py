@@ -206,3 +206,38 @@ def test_fused_adaptive_laws_equal_the_separate_laws():
     out = blf.adapt_all(np.empty_like(W), W, W_ref, leak, S_dg, S_c, S_dg, S_d, z2, a1, a1d,
                         K_d * f_t, per_col["D"][0], per_col["C"][0], gam["G"], gam["d"])
     np.testing.assert_allclose(out, expected, rtol=1e-13, atol=1e-13)
+
+
+def test_compiled_network_passes_equal_49_to_52_in_numpy():
+    """network_estimates and disturbance_terms against the features node by node
+    (``RBFLattice.features_direct``) and the matrix products of (49)-(52) in numpy."""
+    from drake_exo.rbf import RBFLattice
+
+    n = 2
+    rng = np.random.default_rng(49)
+    DG = RBFLattice(-np.ones(6), np.ones(6), 2)
+    C = RBFLattice(-2 * np.ones(8), 2 * np.ones(8), 2, width=1.5)
+    d = RBFLattice(-3 * np.ones(6), 3 * np.ones(6), 2)
+    limits = np.array([30.0, 20.0])
+    for _ in range(5):
+        state, z1, qdd_f, qdot = (rng.normal(size=k) for k in (2 * n, n, n, n))
+        W_D, W_C = rng.normal(size=(DG.size, n * n)), rng.normal(size=(C.size, n * n))
+        W_G, W_d = rng.normal(size=(DG.size, n)), rng.normal(size=(d.size, n))
+        S_DG, S_C, M_hat, C_hat, G_hat = blf.network_estimates(
+            state, z1, qdd_f, W_D.ravel(), W_C.ravel(), W_G.ravel(), DG.params, C.params)
+        S_DG_ref = DG.features_direct(np.r_[state, z1])
+        S_C_ref = C.features_direct(np.r_[state, qdd_f, z1])
+        np.testing.assert_allclose(S_DG, S_DG_ref, rtol=1e-13)
+        np.testing.assert_allclose(S_C, S_C_ref, rtol=1e-13)
+        np.testing.assert_allclose(M_hat, (S_DG_ref @ W_D).reshape(n, n), rtol=1e-12)  # (49)
+        np.testing.assert_allclose(C_hat, (S_C_ref @ W_C).reshape(n, n), rtol=1e-12)   # (50)
+        np.testing.assert_allclose(G_hat, S_DG_ref @ W_G, rtol=1e-12)                  # (51)
+        tau, u_f = rng.normal(scale=30.0, size=n), rng.normal(size=n)
+        tau_a, S_d, Wd_S, residual = blf.disturbance_terms(
+            state, tau, limits, W_d.ravel(), u_f, qdd_f, M_hat, C_hat, G_hat, qdot, d.params)
+        np.testing.assert_array_equal(tau_a, np.clip(tau, -limits, limits))
+        S_d_ref = d.features_direct(np.r_[state, np.clip(tau, -limits, limits)])
+        np.testing.assert_allclose(S_d, S_d_ref, rtol=1e-13)
+        np.testing.assert_allclose(Wd_S, S_d_ref @ W_d, rtol=1e-12)                     # (52)
+        np.testing.assert_allclose(residual, u_f - (M_hat @ qdd_f + C_hat @ qdot + G_hat),
+                                   rtol=1e-12, atol=1e-14)

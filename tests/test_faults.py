@@ -187,7 +187,9 @@ def test_faults_off_add_no_system_and_no_state():
                      "interaction_torque", "controller", "actuators",
                      "disturbance", "joint_stops", "applied_generalized_force"}
     sensor = exo.diagram.GetSubsystemByName("force_sensor")
-    assert sensor.CreateDefaultContext().get_discrete_state_vector().size() == 2
+    sensor_context = sensor.CreateDefaultContext()  # [y_k] and [deadband(y_k)]: no fault state
+    assert [sensor_context.get_discrete_state(i).size() for i in range(
+        sensor_context.num_discrete_state_groups())] == [2, 2]
     assert not exo.diagram.HasOutputPort("measured_state")
 
 
