@@ -31,6 +31,7 @@ import numpy as np
 import scipy.interpolate
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.primitives import LinearSystem
 
 from drake_exo.reshaping_qp import ScaledReshapingQp
 
@@ -41,6 +42,7 @@ __all__ = [
     "WindowIntegrator",
     "pdnn_field_rate_rows",
     "pdnn_field_rows",
+    "unprojected_network",
 ]
 
 #: The continuous state holds v × STATE_SCALE. Drake's error control is absolute for states
@@ -140,61 +142,114 @@ class PdnnNetwork(LeafSystem):
         derivatives.get_mutable_vector().SetFromVector(out.ravel())
 
 
-class WindowIntegrator:
-    """Integrates a `PdnnNetwork` through one window in its own `Simulator`.
+def unprojected_network(qp: ScaledReshapingQp, lam: float) -> LinearSystem:
+    """(27) where the projection is the identity, as Drake's (C++) ``LinearSystem``:
+    v̇ = λ(I + Hᵀ)((I − H)v − μ − v) = −λ(I + Hᵀ)(H v + μ) per axis, with the state v × S and
+    the input μ × S (S = ``STATE_SCALE``), both axes stacked as in `PdnnNetwork`. Its
+    output is the state. (Exact while P_Ω(v − (Hv + μ)) = v − (Hv + μ), i.e. while no bound
+    of Ω binds; `WindowIntegrator` checks that.)"""
+    n = qp.n + qp.m
+    gain = -lam * (np.eye(n) + qp.H.T)
+    A, B = np.kron(np.eye(2), gain @ qp.H), np.kron(np.eye(2), gain)
+    return LinearSystem(A, B, np.eye(2 * n), np.zeros((2 * n, 2 * n)))
 
-    The Simulator and its Context are scratch space reused across windows, like a solver's
-    workspace; the result of each call lives in the caller's window (abstract state).
+
+class _WindowSimulator:
+    """A Simulator of one network system, recording v × S at every accepted step."""
+
+    def __init__(self, system, integrator: str, accuracy: float):
+        self.simulator = Simulator(system)
+        self.context = self.simulator.get_mutable_context()
+        ResetIntegratorFromFlags(self.simulator, integrator, 0.1)
+        self.integrator = self.simulator.get_mutable_integrator()
+        self.integrator.set_target_accuracy(accuracy)
+        self.samples: list[tuple[float, np.ndarray]] = []
+        self.simulator.set_monitor(self._record)
+
+    def _record(self, context):
+        self.samples.append((context.get_time(),
+                             context.get_continuous_state_vector().CopyToVector()))
+
+    def run(self, duration: float, start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(times (K,), states (K, 2 n)) of the accepted steps from ``start`` at τ = 0."""
+        self.context.SetTime(0.0)
+        self.context.SetContinuousState(start)
+        self.samples = []
+        self.simulator.Initialize()
+        self.integrator.ResetStatistics()
+        self.simulator.AdvanceTo(duration)
+        times = np.array([s[0] for s in self.samples])
+        values = np.array([s[1] for s in self.samples])
+        # Initialize and a zero-length step may record one time twice: keep the last sample.
+        keep = np.append(np.diff(times) > 0.0, True)
+        return times[keep], values[keep]
+
+
+class WindowIntegrator:
+    """Integrates the network (27) through one window in a `Simulator` of its own.
+
+    Two systems of the same ODE: the unprojected network (``unprojected_network``, C++: its
+    field and the implicit integrator's finite-difference Jacobian cost microseconds) is
+    tried first; if at any accepted step some entry of v − (Hv + μ) is not strictly inside the
+    bounds, the projection of (27) would have acted, and the window is integrated again with
+    `PdnnNetwork` (Python, the projection included, finite-difference Jacobians). So every
+    window follows (27) itself; the first is ~5× cheaper where no bound binds (all windows
+    of the shipped scenarios). ``last_path`` says which one the last window took.
+
+    The Simulators and their Contexts are scratch space reused across windows, like a
+    solver's workspace; the result of each call lives in the caller's window (abstract
+    state).
     """
 
     def __init__(self, qp: ScaledReshapingQp, lam: float, integrator: str = "radau3",
                  accuracy: float = 1e-4):
         self.network = PdnnNetwork(qp, lam)
         self._n = qp.n + qp.m
-        self._simulator = Simulator(self.network)
-        self._context = self._simulator.get_mutable_context()
-        ResetIntegratorFromFlags(self._simulator, integrator, 0.1)
-        self._simulator.get_mutable_integrator().set_target_accuracy(accuracy)
-        self._samples: list[tuple[float, np.ndarray]] = []
-        self._simulator.set_monitor(self._record)
+        self._I_minus_Ht = np.eye(self._n) - qp.H.T
+        self._projected = _WindowSimulator(self.network, integrator, accuracy)
+        self._linear = _WindowSimulator(unprojected_network(qp, lam), integrator, accuracy)
+        self._mu_input = self._linear.simulator.get_system().get_input_port()
         self.integrator_name, self.accuracy = integrator, accuracy
-        #: Steps and field evaluations of the last call (benchmarks).
+        #: Steps and field evaluations of the last call (both attempts, if two were made)
+        #: and the system that gave its trajectory: "unprojected" or "projected".
         self.last_steps = self.last_evaluations = 0
-        #: Totals over every call: windows, steps, evaluations, wall time [s] (diagnostics
-        #: for summary.json, not state: the trajectories live in the callers' windows).
-        self.totals = dict(windows=0, steps=0, evaluations=0, wall_s=0.0)
+        self.last_path = ""
+        #: Totals over every call: windows, steps, evaluations, wall time [s], windows that
+        #: needed the projection (diagnostics for summary.json, not state: the trajectories
+        #: live in the callers' windows).
+        self.totals = dict(windows=0, steps=0, evaluations=0, wall_s=0.0, projected=0)
 
-    def _record(self, context):
-        self._samples.append((context.get_time(),
-                              context.get_continuous_state_vector().CopyToVector()))
+    def _unclipped(self, values: np.ndarray, mu: np.ndarray, lower: np.ndarray,
+                   upper: np.ndarray) -> bool:
+        """True if v − (Hv + μ) is strictly inside [v⁻, v⁺] at every sample (K, 2, n)."""
+        w = values @ self._I_minus_Ht - mu
+        return bool(np.all((w > lower) & (w < upper)))
 
     def integrate(self, duration: float, mu: np.ndarray, lower: np.ndarray,
                   upper: np.ndarray, v0: np.ndarray | None = None) -> PdnnTrajectory:
         """v(τ) for τ ∈ [0, duration] [s] from ``v0`` (default 0: no deformation, zero duals)
         under the window's μ, v⁻, v⁺ (each (2, N + 4)); τ is time since the latch."""
-        context = self._context
-        context.SetTime(0.0)
-        start = np.zeros(2 * self._n) if v0 is None else STATE_SCALE * np.ravel(v0)
-        context.SetContinuousState(start)
-        self.network.set_window(context, mu, lower, upper)
-        self._samples = []
-        self._simulator.Initialize()
-        integrator = self._simulator.get_mutable_integrator()
-        integrator.ResetStatistics()
         start_wall = time.perf_counter()
-        self._simulator.AdvanceTo(duration)
-        self.last_steps = integrator.get_num_steps_taken()
-        self.last_evaluations = integrator.get_num_derivative_evaluations()
-        times = np.array([s[0] for s in self._samples])
-        values = np.array([s[1] for s in self._samples]).reshape(-1, 2, self._n)
-        values *= 1.0 / STATE_SCALE
-        # Initialize and a zero-length step may record one time twice: keep the last sample.
-        keep = np.append(np.diff(times) > 0.0, True)
-        times, values = times[keep], values[keep]
+        start = np.zeros(2 * self._n) if v0 is None else STATE_SCALE * np.ravel(v0)
+        self._mu_input.FixValue(self._linear.context, STATE_SCALE * np.ravel(mu))
+        times, values = self._linear.run(duration, start)
+        values = values.reshape(-1, 2, self._n) * (1.0 / STATE_SCALE)
+        steps = self._linear.integrator.get_num_steps_taken()
+        evaluations = self._linear.integrator.get_num_derivative_evaluations()
+        self.last_path = "unprojected"
+        if not self._unclipped(values, mu, lower, upper):
+            self.network.set_window(self._projected.context, mu, lower, upper)
+            times, values = self._projected.run(duration, start)
+            values = values.reshape(-1, 2, self._n) * (1.0 / STATE_SCALE)
+            steps += self._projected.integrator.get_num_steps_taken()
+            evaluations += self._projected.integrator.get_num_derivative_evaluations()
+            self.last_path = "projected"
+            self.totals["projected"] += 1
         trajectory = PdnnTrajectory.through(times, values)
+        self.last_steps, self.last_evaluations = steps, evaluations
         totals = self.totals
         totals["windows"] += 1
-        totals["steps"] += self.last_steps
-        totals["evaluations"] += self.last_evaluations
+        totals["steps"] += steps
+        totals["evaluations"] += evaluations
         totals["wall_s"] += time.perf_counter() - start_wall
         return trajectory

@@ -89,7 +89,8 @@ def summarize(result: RunResult) -> dict:
 
 def pdnn_integration(result: RunResult) -> dict:
     """How the PDNN was integrated: the mode and, per window, its own Simulator's steps,
-    field evaluations and wall time [ms] (per_window; zeros without a window)."""
+    field evaluations and wall time [ms], and how many windows needed the projection of
+    (27) (``WindowIntegrator``; per_window; zeros without a window)."""
     integrator = result.exo.reshaper.window_integrator
     out = dict(mode=result.scenario.reshaping.pdnn_integration)
     if integrator is not None:
@@ -98,7 +99,8 @@ def pdnn_integration(result: RunResult) -> dict:
         out.update(integrator=integrator.integrator_name, accuracy=integrator.accuracy,
                    windows=totals["windows"], steps_per_window=totals["steps"] / windows,
                    evaluations_per_window=totals["evaluations"] / windows,
-                   ms_per_window=1e3 * totals["wall_s"] / windows)
+                   ms_per_window=1e3 * totals["wall_s"] / windows,
+                   projected_windows=totals["projected"])
     return out
 
 

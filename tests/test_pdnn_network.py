@@ -58,12 +58,17 @@ def test_trajectory_matches_the_matrix_exponential_to_the_accuracy(free_window):
     assert gap(0.0) == pytest.approx(1.0)
     assert gap(0.02) <= 0.02 and gap(0.05) <= 1e-4
     assert integrator.last_steps < 500
+    # No bound binds anywhere along the way: the unprojected (C++) network gave it.
+    assert integrator.last_path == "unprojected"
 
 
 def test_trajectory_with_an_active_bound_matches_lsoda_and_stays_in_the_box():
-    upper_x = X_D[0].max() + 0.01  # a 10 N push wants ~3 cm: the bound ξ⁺ binds
+    upper_x = X_D[0].max() - 0.005  # a 10 N push wants 3 cm at x_d = 0.33: ξ⁺ binds
     mu, lower, upper = _window([10.0, -6.0], upper_x)
-    trajectory = WindowIntegrator(QP, LAM).integrate(1.0, mu, lower, upper)
+    integrator = WindowIntegrator(QP, LAM)
+    trajectory = integrator.integrate(1.0, mu, lower, upper)
+    assert integrator.last_path == "projected"  # the bound binds: (27) with P_Ω
+    assert integrator.totals["projected"] == 1
 
     def field(_, v):
         return pdnn_field_rows(v.reshape(2, -1), np.eye(N + 4) - QP.H.T,
@@ -78,8 +83,12 @@ def test_trajectory_with_an_active_bound_matches_lsoda_and_stays_in_the_box():
     assert np.abs(ours[:, :, :N] - reference[:, :, :N]).max() / scale <= 1e-3
     # The equilibrium is the bounded QP's optimum (an off-the-shelf solver).
     solver = rq.QpSolver(N, QP.alpha, "clarabel")
-    solver.update(X_D[0], 10.0, 0.10, upper_x)
-    np.testing.assert_allclose(X_D[0] + trajectory.evaluate(1.0)[0][0, :N], solver.solve(),
+    solver.update(X_D[0], 10.0, X_D[0] + lower[0, :N], X_D[0] + upper[0, :N])  # as latched
+    optimum = solver.solve()
+    free = slice(2, N - 2)  # (15) pins the first and last two waypoints
+    assert np.min(upper_x - optimum[free]) < 1e-6  # the bound is active
+    assert np.max(X_D[0, free] + QP.kkt_solve(mu[0])[:N][free]) > upper_x + 1e-3  # it matters
+    np.testing.assert_allclose(X_D[0] + trajectory.evaluate(1.0)[0][0, :N], optimum,
                                atol=1e-6)
 
 
