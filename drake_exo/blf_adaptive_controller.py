@@ -409,6 +409,8 @@ class BLFAdaptiveController(LeafSystem):
         # The flat form of (45)-(48) (blf.adapt_all): −Γθ per weight entry, and the prior.
         weights = ("W_D", "W_C", "W_G", "W_d")
         self._n_weights = self.state_slices["W_d"].stop
+        #: Where Ŵ_D, Ŵ_C, Ŵ_G, Ŵ_d start in the state (their norms are diagnostics).
+        self._weight_starts = np.array([self.state_slices[k].start for k in weights])
         self._leak = np.concatenate([
             np.broadcast_to(-(self._gains[k[2:]][0] * self._gains[k[2:]][1]),
                             shapes[k]).ravel() for k in weights])
@@ -500,8 +502,7 @@ class BLFAdaptiveController(LeafSystem):
 
     def _calc_diagnostics(self, context, output) -> None:
         v = self._cache.Eval(context)
-        sl = self.state_slices
-        norms = [np.linalg.norm(v.x[sl[k]]) for k in ("W_D", "W_C", "W_G", "W_d")]
+        norms = np.sqrt(np.add.reduceat(v.x[:self._n_weights] ** 2, self._weight_starts))
         output.SetFromVector(np.r_[
             v.z1, v.z2, blf.blf_value(v.z1, self.k_d), blf.barrier_ratio(v.z1, self.k_d),
             norms, v.f_hat, v.residual, v.qdd_f, v.alpha1])

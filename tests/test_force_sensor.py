@@ -58,8 +58,14 @@ def test_deadband_zeroes_small_forces_and_is_continuous():
     # Through the system: a 0.4 N push reads zero, a 3 N push reads 3 N.
     _, small = run(quiet(cutoff_frequency=0.0, deadband=w), [0.4, -0.3], t_end=0.05)
     _, large = run(quiet(cutoff_frequency=0.0, deadband=w), [3.0, -3.0], t_end=0.05)
+    _, ramp = run(quiet(cutoff_frequency=0.0, deadband=w, sampled=True), [0.75, -0.6],
+                  t_end=0.05)  # the sampled sensor applies it at the sample
     np.testing.assert_array_equal(small, 0.0)
     np.testing.assert_allclose(large, np.tile([3.0, -3.0], (len(large), 1)))
+    # (the sampled sensor's first sample is taken at the start of the first step, after the
+    # t = 0 log, which shows the initial held value, 0)
+    np.testing.assert_allclose(ramp[1:], np.tile([0.5, -0.2], (len(ramp) - 1, 1)),
+                               rtol=1e-12)
 
 
 def test_noise_std_matches_and_seed_reproduces():
