@@ -34,7 +34,7 @@ from drake_exo.baseline_controllers import make_controller
 from drake_exo.blf_adaptive_controller import BLFAdaptiveController
 from drake_exo.config_io import ConfigError
 from drake_exo.desired_trajectory import DesiredTrajectory
-from drake_exo.disturbance import DisturbanceSource
+from drake_exo.disturbance import AddDisturbance
 from drake_exo.encoders import Encoders
 from drake_exo.exoskeleton import HANDLE_BODY, AddExoskeletonPlant, ExoskeletonPlant, JointStops
 from drake_exo.human_force import AddHumanForce
@@ -56,7 +56,7 @@ BLOCKS = {
                    "actuator_faults"),
     "exoskeleton": ("plant", "scene_graph", "handle_force", "minus_f_dis", "joint_stops",
                     "applied_generalized_force"),
-    "disturbance": ("disturbance",),
+    "disturbance": ("disturbance", "disturbance_bias", "disturbance_sum"),
 }
 #: Exported outputs that exist only when configured (``measured_state``: faulty encoders);
 #: ``log_periods`` may name them either way.
@@ -191,16 +191,16 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
     builder.Connect(tau, plant.get_actuation_input_port())
 
     # disturbance: f_dis of (1).
-    disturbance = builder.AddNamedSystem("disturbance", DisturbanceSource(scenario.disturbance))
-    builder.Connect(disturbance.get_output_port(), negate.get_input_port())
+    f_dis = AddDisturbance(builder, scenario.disturbance, scenario.source)
+    builder.Connect(f_dis, negate.get_input_port())
     if controller.HasInputPort("f_dis"):  # observer_error: oracle (analysis only)
-        builder.Connect(disturbance.get_output_port(), controller.GetInputPort("f_dis"))
+        builder.Connect(f_dis, controller.GetInputPort("f_dis"))
 
     exports: dict[str, OutputPort] = {
         "state": state,
         "F_h": force.F_true,
         "F_measured": force.F_measured,
-        "f_dis": disturbance.get_output_port(),
+        "f_dis": f_dis,
         "tau": tau,
         "tau_command": controller.GetOutputPort("tau"),
         "tau_e": interaction.get_output_port(),

@@ -11,11 +11,12 @@ import dataclasses
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import DiagramBuilder, OutputPort
+from pydrake.systems.primitives import Adder, ConstantVectorSource, Sine
 
 from drake_exo.config_io import ConfigError, check_positive
 
-__all__ = ["DisturbanceConfig", "DisturbanceSource", "disturbance_torque"]
+__all__ = ["AddDisturbance", "DisturbanceConfig", "disturbance_torque"]
 
 
 @dataclasses.dataclass
@@ -52,22 +53,23 @@ def disturbance_torque(t: float, config: DisturbanceConfig) -> np.ndarray:
             * np.sin(omega * t + np.asarray(config.phase, dtype=float)))
 
 
-class DisturbanceSource(LeafSystem):
-    """Output ``f_dis`` (2) [N m]; depends on time only. Apply −f_dis to the plant."""
-
-    def __init__(self, config: DisturbanceConfig, source: str = "<DisturbanceSource>"):
-        super().__init__()
-        config.validate(source)
-        self._omega = 2.0 * math.pi * config.frequency
-        self._terms = tuple((float(b), float(a), float(p)) for b, a, p in
-                            zip(config.bias, config.amplitude, config.phase, strict=True))
-        # A disturbance without a sinusoid is constant: declared so, Drake computes it once.
-        constant = all(a == 0.0 for _, a, _ in self._terms)
-        self.DeclareVectorOutputPort(
-            "f_dis", 2, self._calc,
-            prerequisites_of_calc={self.nothing_ticket() if constant else self.time_ticket()})
-
-    def _calc(self, context, output: BasicVector) -> None:
-        wt = self._omega * context.get_time()
-        for i, (b, a, p) in enumerate(self._terms):
-            output.SetAtIndex(i, b + a * math.sin(wt + p))
+def AddDisturbance(builder: DiagramBuilder, config: DisturbanceConfig,
+                   source: str = "<disturbance>", name: str = "disturbance") -> OutputPort:
+    """Adds f_dis(t) of (1) to ``builder`` and returns its output port (2) [N m]: Drake's
+    (C++) ``Sine`` named ``name`` for amplitude · sin(2π f t + phase) and, if the bias is not
+    zero, a ``ConstantVectorSource`` (``name + "_bias"``) and an ``Adder``
+    (``name + "_sum"``). No Python runs at the derivative evaluations, where a Python
+    source was one callback of each."""
+    config.validate(source)
+    omega = 2.0 * math.pi * config.frequency
+    sine = builder.AddNamedSystem(name, Sine(
+        np.asarray(config.amplitude, dtype=float), np.full(2, omega),
+        np.asarray(config.phase, dtype=float), is_time_based=True))
+    if not np.any(np.asarray(config.bias, dtype=float)):
+        return sine.get_output_port(0)
+    bias = builder.AddNamedSystem(f"{name}_bias",
+                                  ConstantVectorSource(np.asarray(config.bias, dtype=float)))
+    total = builder.AddNamedSystem(f"{name}_sum", Adder(2, 2))
+    builder.Connect(sine.get_output_port(0), total.get_input_port(0))
+    builder.Connect(bias.get_output_port(), total.get_input_port(1))
+    return total.get_output_port()
