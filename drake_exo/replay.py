@@ -264,10 +264,13 @@ def _headless(html: Path, extra: list[str], chromium: str | None, wait_ms: int,
     """Runs headless Chromium on ``html`` with a fresh profile and name resolution disabled
     (any network fetch fails, so what renders is what the file holds).
 
-    Headless Chromium with a virtual-time budget now and then never finishes (seen here
-    several times: idle, on a quiet machine, until killed): each attempt is given ``timeout``
-    seconds, its whole process group is killed if it overruns, and a fresh one is started,
-    up to ``attempts`` times. Raises subprocess.TimeoutExpired if every attempt overran."""
+    Headless Chromium (156) with a virtual-time budget often never finishes unless every
+    compositor stage runs before a frame is drawn: without
+    ``--run-all-compositor-stages-before-draw`` 12 of 20 screenshots of the replay hung
+    (idle, until killed at 20-25 s), with it 18 of 18 finished in 2-11 s. Each attempt is
+    still given ``timeout`` seconds, its whole process group is killed if it overruns, and a
+    fresh one is started, up to ``attempts`` times. Raises subprocess.TimeoutExpired if every
+    attempt overran."""
     chromium = chromium or find_chromium()
     if chromium is None:
         raise RuntimeError("no Chromium found (Debian: apt-get install -y chromium)")
@@ -277,6 +280,7 @@ def _headless(html: Path, extra: list[str], chromium: str | None, wait_ms: int,
                        "--disable-quic", "--no-first-run", "--disable-background-networking",
                        "--disable-component-update", "--disable-sync",
                        f"--user-data-dir={profile}", "--host-resolver-rules=MAP * ~NOTFOUND",
+                       "--run-all-compositor-stages-before-draw",
                        f"--virtual-time-budget={int(wait_ms)}", *extra,
                        Path(html).resolve().as_uri()]
             proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,

@@ -156,8 +156,10 @@ def simulate(scenario: Scenario, *, integrator: str | None = None,
 
     controller, plant, inverse = exo.controller, exo.plant, exo.kinematics.inverse
     impedance = exo.impedance
+    k_d = float(controller.k_d)
     peak = {"z1": 0.0}
     broken: dict = {}
+    succeeded = EventStatus.Succeeded()
 
     deferred = _DeferredSignals()
 
@@ -168,13 +170,16 @@ def simulate(scenario: Scenario, *, integrator: str | None = None,
         # impedance model's state: the controller's own z1 would cost a full evaluation of
         # the outer loop, since the integrator invalidates every cache at the next step.
         z1 = plant.GetPositions(plant_context) - inverse(impedance.position(root_context))
-        peak["z1"] = max(peak["z1"], math.sqrt(z1 @ z1))
+        norm = math.sqrt(z1 @ z1)
+        peak["z1"] = max(peak["z1"], norm)
+        if norm < k_d:  # (NaN is not: it goes on to fail below)
+            return succeeded
         status = controller.barrier_check(root_context.get_time(), z1)
         if status.severity() == EventStatus.Severity.kFailed:
             if not broken:
                 broken.update(time=root_context.get_time(), message=status.message())
             if on_barrier == "continue":
-                return EventStatus.Succeeded()
+                return succeeded
         return status
 
     simulator.set_monitor(monitor)
