@@ -27,7 +27,7 @@ from collections.abc import Mapping
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
-from pydrake.systems.primitives import Adder, Gain, LogVectorOutput, VectorLogSink
+from pydrake.systems.primitives import Adder, Gain, LogVectorOutput, Multiplexer, VectorLogSink
 
 from drake_exo.actuators import AddActuators
 from drake_exo.baseline_controllers import make_controller
@@ -45,7 +45,7 @@ from drake_exo.kinematics import ArmKinematics, WorkspaceError
 from drake_exo.scenario import Scenario
 from drake_exo.trajectory_reshaper import TrajectoryReshaper
 
-__all__ = ["BLOCKS", "ExoDiagram", "build_diagram"]
+__all__ = ["BLOCKS", "ExoDiagram", "LoggedSignal", "build_diagram"]
 
 #: The blocks of Fig. 2 and the names of the systems in each (rendered as clusters).
 BLOCKS = {
@@ -63,6 +63,19 @@ BLOCKS = {
 OPTIONAL_OUTPUTS = ("measured_state", "adaptive_state_derivative")
 
 
+@dataclasses.dataclass(frozen=True)
+class LoggedSignal:
+    """Where a logged output is kept: its period's VectorLogSink and its rows in that log."""
+
+    sink: VectorLogSink
+    rows: slice
+
+    def samples(self, root_context) -> tuple[np.ndarray, np.ndarray]:
+        """(sample times (K,), values (K, size)), copies, from ``root_context``'s log."""
+        log = self.sink.FindLog(root_context)
+        return log.sample_times().copy(), log.data()[self.rows].T.copy()
+
+
 @dataclasses.dataclass
 class ExoDiagram:
     """The built diagram and handles to the systems a run inspects."""
@@ -75,8 +88,8 @@ class ExoDiagram:
     impedance: ImpedanceModel
     controller: BLFAdaptiveController  # or a baseline of baseline_controllers (controller.kind)
     q0: np.ndarray
-    #: VectorLogSink per logged exported output (``build_diagram``'s ``log_periods``).
-    loggers: dict[str, VectorLogSink] = dataclasses.field(default_factory=dict)
+    #: Where each logged exported output is (``build_diagram``'s ``log_periods``).
+    loggers: dict[str, LoggedSignal] = dataclasses.field(default_factory=dict)
 
     @property
     def plant(self):
@@ -113,6 +126,34 @@ def _reachable_start(scenario: Scenario, desired: DesiredTrajectory,
     return q0
 
 
+def _add_loggers(builder: DiagramBuilder, exports: Mapping[str, OutputPort],
+                 log_periods: Mapping[str, float]) -> dict[str, LoggedSignal]:
+    """One VectorLogSink per period, behind a Multiplexer of the outputs logged at it
+    ("<name>_adaptive" logs the output <name> a second time, at another period). One sink
+    per output cost ~20 % of the closed loop's time: every sink's periodic event is
+    scheduled at every step and dispatched at every sample."""
+    by_period: dict[float, list[str]] = {}
+    for name, period in log_periods.items():
+        base = name.removesuffix("_adaptive")
+        if base in exports:
+            by_period.setdefault(float(period), []).append(name)
+        elif base not in OPTIONAL_OUTPUTS:
+            raise KeyError(f"no exported output {base!r} to log")
+    loggers = {}
+    for k, (period, names) in enumerate(by_period.items()):
+        ports = [exports[name.removesuffix("_adaptive")] for name in names]
+        sizes = [port.size() for port in ports]
+        mux = builder.AddNamedSystem(f"log_{k}_signals", Multiplexer(sizes))
+        for i, port in enumerate(ports):
+            builder.Connect(port, mux.get_input_port(i))
+        sink = LogVectorOutput(mux.get_output_port(), builder, period)
+        sink.set_name(f"log_{k}")
+        starts = np.concatenate([[0], np.cumsum(sizes)])
+        for i, name in enumerate(names):
+            loggers[name] = LoggedSignal(sink, slice(int(starts[i]), int(starts[i + 1])))
+    return loggers
+
+
 def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = None
                   ) -> ExoDiagram:
     """Fig. 2 for ``scenario``: every system named, the useful ports exported by name.
@@ -126,8 +167,8 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
     ``residual`` and ``gap`` (PDNN), ``latch_time`` (t_i of the last latched window, −1
     before the first).
 
-    ``log_periods`` (exported output name → period [s]) adds a VectorLogSink for each of
-    those outputs (``ExoDiagram.loggers``).
+    ``log_periods`` (exported output name → period [s]) logs those outputs
+    (``ExoDiagram.loggers``; one VectorLogSink per period).
     """
     desired = DesiredTrajectory(scenario.desired_trajectory)
     builder = DiagramBuilder()
@@ -217,11 +258,7 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
         exports["measured_state"] = measured_state
     for name, port in exports.items():
         builder.ExportOutput(port, name)
-    # "<name>_adaptive" logs the output <name> a second time (at another period).
-    loggers = {name: LogVectorOutput(exports[name.removesuffix("_adaptive")], builder, period)
-               for name, period in (log_periods or {}).items()
-               if name.removesuffix("_adaptive") in exports
-               or name.removesuffix("_adaptive") not in OPTIONAL_OUTPUTS}
+    loggers = _add_loggers(builder, exports, log_periods or {})
     diagram = builder.Build()
     diagram.set_name("drake_exo")
     return ExoDiagram(diagram=diagram, exo=exo, kinematics=kinematics, desired=desired,

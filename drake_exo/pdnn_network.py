@@ -8,8 +8,10 @@ the default 0.02 s settling time).
 
 - `PdnnNetwork`: continuous state v, both task axes as rows, stored × ``STATE_SCALE``; the
   window's μ, v⁻ and v⁺ (22) are numeric parameters; λ and H are fixed at construction.
-- `WindowIntegrator`: simulates a `PdnnNetwork` through a window with an implicit,
-  error-controlled integrator and returns a `PdnnTrajectory`, the natural cubic spline
+- `unprojected_network`: (27) while no bound binds, a C++ `LinearSystem`.
+- `WindowIntegrator`: simulates the network through a window with an implicit,
+  error-controlled integrator (the C++ unprojected network, or `PdnnNetwork` if a bound
+  would bind at an accepted step) and returns a `PdnnTrajectory`, the natural cubic spline
   through the accepted steps: a C² trajectory (so the reference built on it is C² inside the
   window) true to the integrator's accuracy. Measured against the exact solution of one
   window (no bound active, where (27) is linear), radau3 at 1e-4: the spline's largest error is
@@ -22,6 +24,8 @@ the default 0.02 s settling time).
 The default integrator, radau3 at accuracy 1e-4, was chosen by measurement on one window
 (N = 11, both axes, settling time 0.02 s; README "Performance"): radau3 95 steps / 1,620 field
 evaluations, radau1 379 / 3,045, implicit_euler 313 / 6,690, runge_kutta3 113,257 steps.
+With the field in C++ (the unprojected network) the same window costs 3.2 ms with radau3
+against 25 ms with the Python field (B3).
 """
 
 import dataclasses

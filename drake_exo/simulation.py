@@ -214,12 +214,9 @@ def simulate(scenario: Scenario, *, integrator: str | None = None,
     if on_barrier != "raise":
         stats["barrier_break"] = dict(broken) or None
     signals = {}
-    for name, logger in exo.loggers.items():
-        log = logger.FindLog(context)
-        if name in ADAPTIVE_PORTS or name.endswith("_adaptive"):
-            signals["t_adaptive"] = log.sample_times().copy()
-        else:
-            signals.setdefault("t", log.sample_times().copy())
-        signals[name] = log.data().T.copy()
+    for name, logged in exo.loggers.items():
+        times, signals[name] = logged.samples(context)
+        signals.setdefault("t_adaptive" if name in ADAPTIVE_PORTS or name.endswith("_adaptive")
+                           else "t", times)
     return RunResult(scenario=scenario, signals=signals, config=config, stats=stats,
                      max_z1_norm=peak["z1"], exo=exo)
