@@ -12,6 +12,7 @@ derivative evaluation of the closed loop. ``AddImpedanceModel`` adds it with a
 """
 
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
@@ -110,6 +111,14 @@ class ImpedanceModel:
         """[x_r; ẋ_r] [m, m/s] in the diagram's context (a copy); constant when disabled."""
         return self.system.GetMyContextFromRoot(root_context).get_continuous_state_vector() \
             .CopyToVector()
+
+    def position_reader(self, root_context) -> Callable[[], np.ndarray]:
+        """A function of no argument returning ``position(root_context)`` as the context
+        evolves (the subsystem context is looked up once: for a per-step monitor)."""
+        if not self.enabled:
+            return lambda: self.position(root_context)
+        state = self.system.GetMyContextFromRoot(root_context).get_continuous_state_vector()
+        return lambda: state.CopyToVector()[:2]
 
     def position(self, root_context) -> np.ndarray:
         """x_r [m] in the diagram's context: read from the state (no evaluation of the

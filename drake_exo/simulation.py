@@ -24,7 +24,9 @@ __all__ = ["ADAPTIVE_INPUTS", "ADAPTIVE_PORTS", "LOGGED_PORTS", "RunResult", "si
            "simulator_config"]
 
 #: Exported ports of the Fig. 2 diagram that a run records.
-LOGGED_PORTS = ("state", "q_r", "qdot_r", "x_d", "x_r", "F_h", "F_measured", "tau",
+#: (``q_r`` and ``qdot_r`` are taken from ``joint_reference``'s log: the same values, and
+#: two output evaluations less at every sample.)
+LOGGED_PORTS = ("state", "x_d", "x_r", "F_h", "F_measured", "tau",
                 "tau_command", "tau_e", "f_dis", "diagnostics", "residual", "gap",
                 "latch_time", "joint_reference",
                 "measured_state")  # the last only with faulty encoders
@@ -155,7 +157,7 @@ def simulate(scenario: Scenario, *, integrator: str | None = None,
     exo.plant.SetVelocities(plant_context, np.zeros(2))
 
     controller, plant, inverse = exo.controller, exo.plant, exo.kinematics.inverse
-    impedance = exo.impedance
+    task_reference = exo.impedance.position_reader(context)
     k_d = float(controller.k_d)
     peak = {"z1": 0.0}
     broken: dict = {}
@@ -169,7 +171,7 @@ def simulate(scenario: Scenario, *, integrator: str | None = None,
         # z1 = q − q_r* with q_r* = Ω⁻¹(x_r), as JointReference computes it, but from the
         # impedance model's state: the controller's own z1 would cost a full evaluation of
         # the outer loop, since the integrator invalidates every cache at the next step.
-        z1 = plant.GetPositions(plant_context) - inverse(impedance.position(root_context))
+        z1 = plant.GetPositions(plant_context) - inverse(task_reference())
         norm = math.sqrt(z1 @ z1)
         peak["z1"] = max(peak["z1"], norm)
         if norm < k_d:  # (NaN is not: it goes on to fail below)
@@ -218,5 +220,7 @@ def simulate(scenario: Scenario, *, integrator: str | None = None,
         times, signals[name] = logged.samples(context)
         signals.setdefault("t_adaptive" if name in ADAPTIVE_PORTS or name.endswith("_adaptive")
                            else "t", times)
+    signals["q_r"] = signals["joint_reference"][:, :2].copy()
+    signals["qdot_r"] = signals["joint_reference"][:, 2:4].copy()
     return RunResult(scenario=scenario, signals=signals, config=config, stats=stats,
                      max_z1_norm=peak["z1"], exo=exo)
