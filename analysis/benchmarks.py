@@ -10,7 +10,7 @@ solver in µs, B4 wall time against N and the number of RBF nodes, B5 a lower bo
 closed loop's wall time (the reshaper's RK3 steps alone × the C++ cost of one RK3 step at the
 closed loop's state sizes) and the real-time factor it caps; since issue 12 (the network
 integrated per window) B5 measures what sets the floor now: the steps the 200 Hz sensor and
-the reshaper's checks force, the C++ cost per step at 1,550 states, the Python cost per
+the reshaper's checks force, the C++ cost per step at 1,551 states, the Python cost per
 evaluation. B6 (with B1, in the same run) the same closed loop as one flat ODE with scipy's
 solve_ivp (RK45, LSODA, BDF): wall time and agreement with the diagram. Every run is a fresh child
 process (its own peak memory, ru_maxrss); capped runs are reported as capped. Library code:
@@ -168,7 +168,7 @@ def _print_b5(b5, b1=None):
               f"{c['window_active']}): {c['us_per_evaluation']:.0f} µs; controller's τ with "
               f"its inputs {c['us_controller_tau']:.0f} µs, reshaper's desired "
               f"{c['us_reshaper_desired']:.0f} µs; simulate's barrier monitor "
-              f"{c['us_monitor']:.0f} µs per step; one publish of the 16 loggers "
+              f"{c['us_monitor']:.0f} µs per step; one sample of the logs "
               f"{c['us_publish']:.0f} µs per 0.01 s")
     cl = b5.get("closed_loop")
     if cl:

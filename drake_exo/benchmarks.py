@@ -390,7 +390,7 @@ def flat_peer(diagram_run: dict, reference_run: dict | None, scenario=None, over
     RK45 run at ``tight_tolerance`` against the diagram's tight reference run (B1's, accuracy
     1e-7), where integration error no longer hides a wiring difference. ``cap`` [s] stops a
     variant's run early (reported with the time it reached: BDF in "pieces" restarts at
-    every 5 ms piece with a fresh finite-difference Jacobian of 1,550 evaluations). Ratio of
+    every 5 ms piece with a fresh finite-difference Jacobian of 1,551 evaluations). Ratio of
     the diagram's wall time to the best complete variant's."""
     have_diagram = diagram_run.get("status") == "ok"
     tight = cross = None
@@ -1038,7 +1038,7 @@ def evaluation_cost_run(progress=None, scenario=None, overrides=(), at_t: float 
         z1 = plant.GetPositions(plant_ctx) - inverse(exo.impedance.position(context))
         exo.controller.barrier_check(t, z1)
 
-    # One publish of all 16 loggers (what a 0.01 s log instant costs, the 0.05 s weights
+    # One publish of the log sinks (what a 0.01 s log instant costs, the 0.05 s weights
     # logger included), after the same invalidation: every logged output is recomputed.
     publish = timed(lambda: exo.diagram.ForcedPublish(context))
     return dict(at_t=at_t, repeats=repeats, us_per_evaluation=full,
