@@ -30,7 +30,7 @@ import psutil
 from drake_exo.config_io import ConfigError
 from drake_exo.results import ResultsWriter, summarize
 from drake_exo.scenario import load_scenario
-from drake_exo.simulation import simulate
+from drake_exo.simulation import ADAPTIVE_PORTS, simulate
 
 MB = 1024.0 * 1024.0
 
@@ -41,7 +41,8 @@ def log_bytes(signals: dict[str, np.ndarray], t_end: float) -> float:
     for name, data in signals.items():
         if name in ("t", "t_adaptive"):
             continue
-        times = signals["t_adaptive" if name == "adaptive_state" else "t"]
+        adaptive = name in ADAPTIVE_PORTS or name.endswith("_adaptive")
+        times = signals["t_adaptive" if adaptive else "t"]
         width = data.shape[1] if data.ndim > 1 else 1
         total += np.count_nonzero(times <= t_end + 1e-9) * (width + 1) * 8.0
     return total
