@@ -146,16 +146,19 @@ class PdnnNetwork(LeafSystem):
         derivatives.get_mutable_vector().SetFromVector(out.ravel())
 
 
-def unprojected_network(qp: ScaledReshapingQp, lam: float) -> LinearSystem:
-    """(27) where the projection is the identity, as Drake's (C++) ``LinearSystem``:
-    v̇ = λ(I + Hᵀ)((I − H)v − μ − v) = −λ(I + Hᵀ)(H v + μ) per axis, with the state v × S and
-    the input μ × S (S = ``STATE_SCALE``), both axes stacked as in `PdnnNetwork`. Its
-    output is the state. (Exact while P_Ω(v − (Hv + μ)) = v − (Hv + μ), i.e. while no bound
-    of Ω binds; `WindowIntegrator` checks that.)"""
-    n = qp.n + qp.m
-    gain = -lam * (np.eye(n) + qp.H.T)
-    A, B = np.kron(np.eye(2), gain @ qp.H), np.kron(np.eye(2), gain)
-    return LinearSystem(A, B, np.eye(2 * n), np.zeros((2 * n, 2 * n)))
+def unprojected_network(network: PdnnNetwork) -> LinearSystem:
+    """``network``'s field (27) where the projection is the identity, as Drake's (C++)
+    ``LinearSystem``: v̇ = λ(I + Hᵀ)((I − H)v − μ − v) per axis (= −λ(I + Hᵀ)(Hv + μ)), with
+    the state v × S and the input μ × S (S = ``STATE_SCALE``), both axes stacked as in
+    `PdnnNetwork`. Built from the network's own matrices (I − Hᵀ and λ(I + H), its row
+    form), so the two are one field. Its output is the state. (Exact while
+    P_Ω(v − (Hv + μ)) = v − (Hv + μ), i.e. while no bound of Ω binds; `WindowIntegrator`
+    checks that.)"""
+    gain = network._lam_I_plus_H.T                           # λ(I + Hᵀ)
+    per_axis = gain @ (network._I_minus_Ht.T - np.eye(network._n))  # λ(I + Hᵀ)((I − H) − I)
+    n2 = 2 * network._n
+    return LinearSystem(np.kron(np.eye(2), per_axis), np.kron(np.eye(2), -gain),
+                        np.eye(n2), np.zeros((n2, n2)))
 
 
 class _WindowSimulator:
@@ -209,9 +212,9 @@ class WindowIntegrator:
                  accuracy: float = 1e-4):
         self.network = PdnnNetwork(qp, lam)
         self._n = qp.n + qp.m
-        self._I_minus_Ht = np.eye(self._n) - qp.H.T
         self._projected = _WindowSimulator(self.network, integrator, accuracy)
-        self._linear = _WindowSimulator(unprojected_network(qp, lam), integrator, accuracy)
+        self._linear = _WindowSimulator(unprojected_network(self.network), integrator,
+                                        accuracy)
         self._mu_input = self._linear.simulator.get_system().get_input_port()
         self.integrator_name, self.accuracy = integrator, accuracy
         #: Steps and field evaluations of the last call (both attempts, if two were made)
@@ -226,7 +229,7 @@ class WindowIntegrator:
     def _unclipped(self, values: np.ndarray, mu: np.ndarray, lower: np.ndarray,
                    upper: np.ndarray) -> bool:
         """True if v − (Hv + μ) is strictly inside [v⁻, v⁺] at every sample (K, 2, n)."""
-        w = values @ self._I_minus_Ht - mu
+        w = values @ self.network._I_minus_Ht - mu
         return bool(np.all((w > lower) & (w < upper)))
 
     def integrate(self, duration: float, mu: np.ndarray, lower: np.ndarray,

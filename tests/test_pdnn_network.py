@@ -7,9 +7,12 @@ import scipy.linalg
 
 from drake_exo import reshaping_qp as rq
 from drake_exo.pdnn_network import (
+    STATE_SCALE,
+    PdnnNetwork,
     WindowIntegrator,
     pdnn_field_rate_rows,
     pdnn_field_rows,
+    unprojected_network,
 )
 
 N = 11
@@ -139,3 +142,40 @@ def test_field_rate_is_the_field_jacobian_along_the_field():
         np.testing.assert_allclose(pdnn_field_rate_rows(v, vdot, *args), fd,
                                    rtol=1e-5, atol=1e-6 * np.abs(fd).max())
     assert clipped > 0  # the projection's clipped branch was exercised
+
+
+def test_unprojected_network_is_27_where_no_bound_binds():
+    """The C++ LinearSystem's field equals (27) (``pdnn_field_rows``) at states where
+    v − (Hv + μ) is inside the bounds, and differs where the projection clips."""
+    mu, lower, upper = _window([10.0, -6.0])
+    network = PdnnNetwork(QP, LAM)
+    linear = unprojected_network(network)
+    context = linear.CreateDefaultContext()
+    linear.get_input_port().FixValue(context, STATE_SCALE * mu.ravel())
+    rng = np.random.default_rng(27)
+    I_minus_Ht, lam_I_plus_H = np.eye(N + 4) - QP.H.T, LAM * (np.eye(N + 4) + QP.H)
+    for scale, clipped in ((1e-3, False), (1.0, True)):
+        v = scale * rng.normal(size=(2, N + 4))
+        w = v @ I_minus_Ht - mu
+        assert bool(np.any((w <= lower) | (w >= upper))) == clipped
+        context.SetContinuousState(STATE_SCALE * v.ravel())
+        ours = linear.EvalTimeDerivatives(context).CopyToVector() / STATE_SCALE
+        field = pdnn_field_rows(v, I_minus_Ht, lam_I_plus_H, mu, lower, upper).ravel()
+        if clipped:
+            assert np.abs(ours - field).max() > 1e-3 * np.abs(field).max()
+        else:
+            np.testing.assert_allclose(ours, field, rtol=1e-9, atol=1e-9 * np.abs(field).max())
+
+
+def test_the_pdnn_identity_defect_reaches_the_per_window_network():
+    """The mutation study's (I − Hᵀ) → I defect patches PdnnNetwork; the C++ unprojected
+    network is built from the network's matrices, so the window's trajectory changes too
+    (it once did not, and the defect went unflagged)."""
+    from drake_exo.mutations import DEFECTS
+
+    mu, lower, upper = _window([10.0, -6.0])
+    correct = WindowIntegrator(QP, LAM).integrate(1.0, mu, lower, upper)
+    with DEFECTS["pdnn_identity"].inject(None):
+        defective = WindowIntegrator(QP, LAM).integrate(1.0, mu, lower, upper)
+    v, v_bad = correct.evaluate(0.5)[0], defective.evaluate(0.5)[0]
+    assert np.abs(v - v_bad).max() > 0.1 * np.abs(v).max()
