@@ -32,32 +32,30 @@ def gaussian_rbf(Z: np.ndarray, centres: np.ndarray, widths: np.ndarray | float)
 
 
 #: numba type of ``RBFLattice.params``.
-LATTICE_TYPE = "Tuple((float64[:], float64[:], float64[:], int64[:], int64[:, :], float64))"
+LATTICE_TYPE = "Tuple((float64[:], float64[:], float64[:], int64[:], int64[:], float64))"
 
 
 # Compiled eagerly (explicit signature): see blf_control.control_torque.
-@njit("float64[:](float64[:], float64[:], float64[:], float64[:], int64[:], int64[:, :], float64)",
+@njit("float64[:](float64[:], float64[:], float64[:], float64[:], int64[:], int64[:], float64)",
       cache=True)
 def lattice_features(Z: np.ndarray, mid: np.ndarray, inv_half: np.ndarray,
-                     levels: np.ndarray, level_dim: np.ndarray, node_columns: np.ndarray,
+                     levels: np.ndarray, level_dim: np.ndarray, counts: np.ndarray,
                      inv_eta2: float) -> np.ndarray:
     """S(Z) of (3) on a lattice, as the Kronecker product of the per-dimension factors
     e_k = exp(−(Z̄_k − c_k)² / η²) with Z̄ = (Z − m)/h: Σp exponentials (one per lattice
-    level, ``levels``, of dimension ``level_dim``, grouped by dimension) and l products,
-    instead of l exponentials. Node j is ``node_columns[j]`` (itertools.product order: the
-    last dimension varies fastest, which is the Kronecker order); only its size is used."""
+    level, ``levels``, of dimension ``level_dim``, grouped by dimension, ``counts[k]`` of
+    dimension k) and l products, instead of l exponentials. The nodes come out in
+    itertools.product order (the last dimension varies fastest: the Kronecker order)."""
     factors = np.empty(levels.shape[0])
     for c in range(levels.shape[0]):
         k = level_dim[c]
         e = (Z[k] - mid[k]) * inv_half[k] - levels[c]
         factors[c] = math.exp(-inv_eta2 * e * e)
-    S = np.empty(node_columns.shape[0])
+    S = np.empty(np.prod(counts))
     S[0] = 1.0
     size, c = 1, 0
-    for k in range(node_columns.shape[1]):
-        p = 0
-        while c + p < levels.shape[0] and level_dim[c + p] == k:
-            p += 1
+    for k in range(counts.shape[0]):
+        p = counts[k]
         for i in range(size - 1, -1, -1):  # S ← S ⊗ e_k, in place from the back
             s = S[i]
             for m in range(p):
@@ -114,31 +112,27 @@ class RBFLattice:
             [self.levels_per_dim[k][self.index[:, k]] for k in range(self.dim)])
         self.centres = self.mid + self.half * self.scaled_centres
         # All levels in one vector and the dimension each belongs to.
-        offsets = np.concatenate([[0], np.cumsum(self.centres_per_dim)[:-1]])
         self._levels_flat = np.concatenate(self.levels_per_dim)
         self._level_dim = np.repeat(np.arange(self.dim), self.centres_per_dim)
         self._inv_half = 1.0 / self.half
         self._inv_eta2 = 1.0 / self.eta**2
-        #: Column of ``_levels_flat`` that node j uses in dimension k, shape (l, g).
-        self._node_columns = (offsets + self.index).astype(np.int64)
+        self._counts = np.array(self.centres_per_dim, dtype=np.int64)
 
     @property
     def params(self) -> tuple:
-        """(m, 1/h, levels, level dims, node columns, 1/η²): what ``lattice_features`` takes
-        after Z (for compiled callers; the type is ``LATTICE_TYPE``)."""
+        """(m, 1/h, levels, level dims, levels per dimension, 1/η²): what
+        ``lattice_features`` takes after Z (for compiled callers; type ``LATTICE_TYPE``)."""
         return (self.mid, self._inv_half, self._levels_flat, self._level_dim,
-                self._node_columns, self._inv_eta2)
+                self._counts, self._inv_eta2)
 
     def scale(self, Z: np.ndarray) -> np.ndarray:
         """Z̄ = (Z − m) / h."""
         return (np.asarray(Z, dtype=float) - self.mid) * self._inv_half
 
     def features(self, Z: np.ndarray) -> np.ndarray:
-        """S(Z) of (3), shape (l,), by the product form (Σp squared distances, then one sum
-        of g of them per node; compiled)."""
-        return lattice_features(np.asarray(Z, dtype=float), self.mid, self._inv_half,
-                                self._levels_flat, self._level_dim, self._node_columns,
-                                self._inv_eta2)
+        """S(Z) of (3), shape (l,), as the Kronecker product of per-dimension factors
+        (``lattice_features``, compiled)."""
+        return lattice_features(np.asarray(Z, dtype=float), *self.params)
 
     def features_direct(self, Z: np.ndarray) -> np.ndarray:
         """S(Z) of (3) node by node, ‖Z̄ − σ_j‖² summed per node (reference for tests)."""
