@@ -154,14 +154,6 @@ def deadband(force: np.ndarray, width: float) -> np.ndarray:
                     np.sign(f) * 2.0 * np.clip(a - width, 0.0, None))
 
 
-def _deadband_scalar(f: float, width: float) -> float:
-    """``deadband`` of one axis, in scalar math (the sensor applies it at every sample)."""
-    a = abs(f)
-    if width <= 0.0 or a >= 2.0 * width:
-        return f
-    return math.copysign(2.0 * max(a - width, 0.0), f)
-
-
 def filter_time_constant(cutoff_frequency: float) -> float:
     """τ = 1 / (2π f_c) [s] of a first-order low-pass with cutoff f_c [Hz]."""
     return 1.0 / (2.0 * np.pi * cutoff_frequency)
@@ -267,7 +259,7 @@ class ForceSensor(LeafSystem):
         u = self._input.Eval(context) + self._bias + self._noise_at(self._index(context))
         y = self._a * context.get_discrete_state(0).value() + (1.0 - self._a) * u
         discrete_state.set_value(0, y)
-        discrete_state.set_value(1, [_deadband_scalar(float(f), self._width) for f in y])
+        discrete_state.set_value(1, deadband(y, self._width))
 
     # --- faults (sampled only; declared only when a fault is on) ---------------------------
 

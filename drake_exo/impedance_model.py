@@ -113,19 +113,19 @@ class ImpedanceModel:
             .CopyToVector()
 
     def position_reader(self, root_context) -> Callable[[], np.ndarray]:
-        """A function of no argument returning ``position(root_context)`` as the context
-        evolves (the subsystem context is looked up once: for a per-step monitor)."""
+        """A function of no argument returning x_r [m] in ``root_context`` as it evolves
+        (the subsystem context is looked up once: for a per-step monitor). x_r is read from
+        the state (no evaluation of the upstream blocks), or is x_d through the outputs when
+        the model is disabled."""
         if not self.enabled:
-            return lambda: self.position(root_context)
+            port, context = self.x_r, self.outputs.GetMyContextFromRoot(root_context)
+            return lambda: port.Eval(context)
         state = self.system.GetMyContextFromRoot(root_context).get_continuous_state_vector()
         return lambda: state.CopyToVector()[:2]
 
     def position(self, root_context) -> np.ndarray:
-        """x_r [m] in the diagram's context: read from the state (no evaluation of the
-        upstream blocks), or x_d through the outputs when the model is disabled."""
-        if self.enabled:
-            return self.state(root_context)[:2]
-        return self.x_r.Eval(self.outputs.GetMyContextFromRoot(root_context))
+        """x_r [m] in the diagram's context (``position_reader``, once)."""
+        return self.position_reader(root_context)()
 
 
 def AddImpedanceModel(builder: DiagramBuilder, config: ImpedanceConfig,
