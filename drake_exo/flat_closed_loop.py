@@ -58,7 +58,12 @@ from drake_exo.force_sensor import deadband, filter_time_constant, noise_samples
 from drake_exo.human_force import pulse_force
 from drake_exo.kinematics import ArmDynamics, ArmKinematics
 from drake_exo.pdnn_network import PdnnTrajectory, WindowIntegrator
-from drake_exo.reshaping_qp import BezierBasis, ScaledReshapingQp
+from drake_exo.reshaping_qp import (
+    BezierBasis,
+    ScaledReshapingQp,
+    add_frozen_deformations,
+    deformation_points,
+)
 from drake_exo.scenario import Scenario
 
 __all__ = ["METHODS", "MODES", "FlatClosedLoop", "FlatRun", "FlatWindow"]
@@ -180,16 +185,11 @@ class FlatClosedLoop:
 
     def _base(self, t: float, frozen: tuple) -> np.ndarray:
         """x_d* plus frozen deformations: rows value, d/dt, d²/dt² (3, 2)."""
-        out = self.desired.values(t)
-        for t0, t1, points in frozen:
-            if t0 <= t <= t1:
-                out += self._bezier.evaluate(points, t0, t1 - t0, t)
-        return out
+        return add_frozen_deformations(self.desired.values(t), self._bezier, t, frozen)
 
     def _points(self, v: np.ndarray, w: FlatWindow) -> np.ndarray:
         """Bezier control points: the primal clipped to (21), the pinned points of (15) 0."""
-        n = self._nw
-        return np.clip(v[:, :n], w.lower[:, :n], w.upper[:, :n]) * self._free
+        return deformation_points(v, w.lower, w.upper, self._free)
 
     def reference(self, t: float, w: FlatWindow) -> np.ndarray:
         """[x_d; ẋ_d; ẍ_d] (3, 2): the reshaped reference, derivatives with moving points."""

@@ -64,6 +64,8 @@ __all__ = [
     "BezierBasis",
     "QpSolver",
     "ScaledReshapingQp",
+    "add_frozen_deformations",
+    "deformation_points",
     "endpoint_matrix",
     "energy_matrix",
     "lvi_matrices",
@@ -386,6 +388,29 @@ class BezierBasis:
         b2 = b2 * (1.0 / (T * T))
         return np.stack([points @ b, points @ b1 + rates @ b,
                          points @ b2 + 2.0 * (rates @ b1) + accels @ b])
+
+
+def deformation_points(v: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                       free: np.ndarray) -> np.ndarray:
+    """Bezier control points P of Φ from the network state ``v`` (axes as rows): the primal
+    clipped to the bounds (21) (``lower``, ``upper``: v⁻, v⁺ of the window), the pinned
+    points of (15) zero (``free``: 1 for a free waypoint, 0 for a pinned one). A new array."""
+    n = free.shape[0]
+    points = np.maximum(v[:, :n], lower[:, :n])
+    np.minimum(points, upper[:, :n], out=points)
+    points *= free
+    return points
+
+
+def add_frozen_deformations(out: np.ndarray, bezier: BezierBasis, t: float,
+                            frozen: tuple) -> np.ndarray:
+    """``out`` (rows value, d/dt, d²/dt² of x_d*(t), (3, 2)) plus the deformations frozen at
+    earlier re-latches that cover t (``frozen``: (t0, t1, control points (2, N)) each), in
+    place; returns ``out``."""
+    for t0, t1, points in frozen:
+        if t0 <= t <= t1:
+            out += bezier.evaluate(points, t0, t1 - t0, t)
+    return out
 
 
 # Compiled eagerly (explicit signature): see blf_control.control_torque.

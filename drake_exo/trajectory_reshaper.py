@@ -58,6 +58,8 @@ from drake_exo.reshaping_qp import (
     BezierBasis,
     QpSolver,
     ScaledReshapingQp,
+    add_frozen_deformations,
+    deformation_points,
     lvi_residual,
     moving_bezier_deformation,
 )
@@ -372,20 +374,12 @@ class TrajectoryReshaper(LeafSystem):
     # --- Events -----------------------------------------------------------------------------
 
     def _deformation_points(self, v: np.ndarray, window: ReshapingWindow) -> np.ndarray:
-        """Bezier control points P of Φ: the primal clipped to (21), pinned points of (15) = 0."""
-        n = self._config.num_waypoints
-        points = np.maximum(v[:, :n], window.lower[:, :n])
-        np.minimum(points, window.upper[:, :n], out=points)
-        points *= self._free
-        return points
+        """Bezier control points P of Φ (``reshaping_qp.deformation_points``)."""
+        return deformation_points(v, window.lower, window.upper, self._free)
 
     def _base(self, t: float, frozen: tuple) -> np.ndarray:
         """x_d* plus frozen deformations: rows value, d/dt, d²/dt², shape (3, 2)."""
-        out = self._desired.values(t)
-        for t0, t1, points in frozen:
-            if t0 <= t <= t1:
-                out += self._bezier.evaluate(points, t0, t1 - t0, t)
-        return out
+        return add_frozen_deformations(self._desired.values(t), self._bezier, t, frozen)
 
     def _latch(self, context, state):
         cfg = self._config
