@@ -15,7 +15,7 @@ from pathlib import Path
 from pydrake.systems.analysis import GetIntegrationSchemes
 
 from drake_exo import __version__
-from drake_exo.config_io import COMMAND_LINE, ConfigError
+from drake_exo.config_io import ConfigError
 from drake_exo.laws.kinematics import WorkspaceError
 from drake_exo.resources import SCENARIOS_DIR
 
@@ -82,16 +82,15 @@ def _simulate(args) -> int:
     return 0
 
 
-def _output_file(text: str, suffixes: tuple[str, ...], what: str) -> Path:
-    """The ``--out`` FILE of a command that writes one file: not empty, one of ``suffixes``
-    (which picks the format), not a folder. Raises ConfigError naming --out."""
-    names = " or ".join(f"FILE{suffix}" for suffix in suffixes)
-    out = Path(text)
-    if text.strip() == "" or out.suffix not in suffixes:
-        raise ConfigError(COMMAND_LINE, "--out", f"{text!r}: {what} is written as {names}")
-    if out.is_dir():
-        raise ConfigError(COMMAND_LINE, "--out", f"{out} is a folder; name a {names}")
-    return out
+def _output_file(text: str, suffixes: tuple[str, ...], what: str, kind: str,
+                 overwrite: bool) -> Path:
+    """The ``--out`` FILE of a command that writes one file (``results.folder``'s rules for
+    files: one of ``suffixes``, which picks the format; not a folder; an existing file only
+    if it is an earlier output of ours or with ``overwrite``). Raises ConfigError naming
+    --out."""
+    from drake_exo.results.folder import check_output_file  # lazy: keeps --help fast
+
+    return check_output_file(text, kind, suffixes, overwrite=overwrite, what=what)
 
 
 def _diagram(args) -> int:
@@ -99,9 +98,11 @@ def _diagram(args) -> int:
     from drake_exo.results.rendering import render_diagram  # lazy: keeps --help fast
     from drake_exo.scenario import load_scenario  # lazy: keeps --help fast
 
-    out = _output_file(args.out, (".svg", ".png"), "the diagram (the suffix picks the format)")
+    _output_file(args.out, (".svg", ".png"), "the diagram (the suffix picks the format)",
+                 "diagram", args.overwrite)
     scenario = load_scenario(args.scenario, args.overrides)
-    path = render_diagram(build_diagram(scenario).diagram, out, args.depth)
+    path = render_diagram(build_diagram(scenario).diagram, args.out, args.depth,
+                          overwrite=args.overwrite)
     print(f"diagram written to {path}", file=sys.stderr)
     return 0
 
@@ -115,8 +116,8 @@ def _verify(args) -> int:
 def _replay(args) -> int:
     from drake_exo.results.replay import replay_results  # lazy: keeps --help fast
 
-    out = _output_file(args.out, (".html",), "the replay")
-    path = replay_results(args.results, out, force_scale=args.force_scale,
+    _output_file(args.out, (".html",), "the replay", "replay", args.overwrite)
+    path = replay_results(args.results, args.out, args.overwrite, force_scale=args.force_scale,
                           frame_rate=args.frame_rate)
     print(f"replay written to {path}", file=sys.stderr)
     return 0
@@ -172,6 +173,8 @@ def make_parser() -> argparse.ArgumentParser:
     dia = commands.add_parser("diagram", help="render the diagram with Graphviz")
     _add_scenario_arguments(dia)
     dia.add_argument("--out", required=True, help="FILE.svg or FILE.png")
+    dia.add_argument("--overwrite", action="store_true",
+                     help="replace --out even if it is not an earlier diagram of drake-exo")
     dia.add_argument("--depth", type=int, default=2, choices=(1, 2),
                      help="1: top-level blocks only; 2: one level deeper (default)")
     dia.set_defaults(run=_diagram)
@@ -191,7 +194,11 @@ def make_parser() -> argparse.ArgumentParser:
     rep = commands.add_parser(
         "replay", help="write a standalone HTML 3D replay (Meshcat) of a results folder")
     rep.add_argument("results", type=Path, help="a folder written by 'drake-exo simulate'")
-    rep.add_argument("--out", required=True, help="the FILE.html to write")
+    rep.add_argument("--out", required=True,
+                     help="the FILE.html to write (an existing file only if it is an "
+                          "earlier replay of drake-exo, or with --overwrite)")
+    rep.add_argument("--overwrite", action="store_true",
+                     help="replace --out even if it is not an earlier replay of drake-exo")
     rep.add_argument("--force-scale", type=float, default=0.02,
                      help="length of the F_h arrow per newton [m/N] (default 0.02)")
     rep.add_argument("--frame-rate", type=float, default=50.0,

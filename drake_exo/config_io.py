@@ -9,17 +9,23 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import stat
 import types
 import typing
 from pathlib import Path
 
 from pydrake.common.yaml import yaml_dump, yaml_load, yaml_load_typed
 
-__all__ = ["COMMAND_LINE", "ConfigError", "check_finite", "check_nonnegative", "check_positive",
-           "fields_of", "load_typed", "read_text"]
+__all__ = ["COMMAND_LINE", "MAX_CONFIG_BYTES", "ConfigError", "check_finite", "check_input_file",
+           "check_nonnegative", "check_positive", "fields_of", "load_typed", "read_text"]
 
 #: The ``source`` of a value given on the command line (``--duration``, ``--out``, ...).
 COMMAND_LINE = "command line"
+#: Largest YAML file read [bytes] (a scenario, a subjects table): the shipped scenarios are
+#: about 2 kB and the longest list a scenario may hold (``human_force.pulses``) fits in a
+#: tenth of this; a bigger file is not a scenario, and parsing it would take minutes.
+MAX_CONFIG_BYTES = 1 << 20
 
 
 class ConfigError(ValueError):
@@ -34,18 +40,39 @@ class ConfigError(ValueError):
         super().__init__(f"{source}: {what}: {reason}")
 
 
-class _DuplicateKeyError(Exception):
+class _YamlStructureError(Exception):
     pass
 
 
+def _refuse_aliases(text: str) -> None:
+    """Raises _YamlStructureError(message) at the first YAML alias (``*name``, also inside a
+    merge key ``<<: *name``). An alias shares a node, so nine levels of nine aliases in a
+    0.4 kB file stand for 9⁹ nodes: every walk of the loaded tree (the duplicate-key check,
+    the schema check) would take minutes. Scenarios need no aliases. The parser's events are
+    read one by one, so this costs one pass over the text and builds no tree."""
+    import yaml
+
+    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+    try:
+        for event in yaml.parse(text, Loader=loader):
+            if isinstance(event, yaml.AliasEvent):
+                raise _YamlStructureError(
+                    f"line {event.start_mark.line + 1}: YAML aliases (*{event.anchor}) are "
+                    "not accepted (an alias can stand for an unbounded number of values): "
+                    "write the value out")
+    except yaml.YAMLError:
+        return  # Drake's reader words the syntax error
+
+
 def _check_duplicate_keys(text: str) -> None:
-    """Raises _DuplicateKeyError(message) at the first mapping that repeats a key: Drake's
+    """Raises _YamlStructureError(message) at the first mapping that repeats a key: Drake's
     ``yaml_load`` keeps the last value silently, so PyYAML's composer (a dependency of drake
-    itself) walks the node tree, which still holds every key with its line."""
+    itself) walks the node tree, which still holds every key with its line. Call it after
+    ``_refuse_aliases``: without aliases the tree has as many nodes as the text."""
     import yaml
 
     try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
+        root = yaml.compose(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
     except yaml.YAMLError:
         return  # Drake's reader words the syntax error
     stack = [root] if root is not None else []
@@ -57,7 +84,7 @@ def _check_duplicate_keys(text: str) -> None:
                 name = getattr(key, "value", None)
                 if isinstance(name, str):
                     if name in seen:
-                        raise _DuplicateKeyError(
+                        raise _YamlStructureError(
                             f"duplicate key '{name}' on line {key.start_mark.line + 1} "
                             f"(first on line {seen[name] + 1})")
                     seen[name] = key.start_mark.line
@@ -66,19 +93,62 @@ def _check_duplicate_keys(text: str) -> None:
             stack.extend(node.value)
 
 
-def read_text(path: str | Path, source: str | None = None) -> str:
-    """The UTF-8 text of ``path`` (a UTF-8 byte-order mark is dropped).
+_FILE_TYPES = ((stat.S_ISDIR, "is a folder, not a file"),
+               (stat.S_ISFIFO, "is a FIFO (named pipe), not a regular file"),
+               (stat.S_ISCHR, "is a character device (such as /dev/null), not a regular file"),
+               (stat.S_ISBLK, "is a block device, not a regular file"),
+               (stat.S_ISSOCK, "is a socket, not a regular file"))
+
+
+def check_input_file(path: str | Path, source: str | None = None, field: str = "<file>",
+                     max_bytes: int | None = None, what: str = "file") -> int:
+    """Checks that ``path`` (symbolic links followed) is a regular file of at most
+    ``max_bytes`` bytes, without opening it (a FIFO would block, /dev/zero never ends);
+    returns its size.
 
     Raises:
-        ConfigError: naming the file: no such file, unreadable, or not UTF-8 text.
+        ConfigError: naming ``source`` (default: the path) and ``field``, with what is
+            wrong: no such file, a broken link, a folder, a FIFO, a device, too big.
     """
     source = str(path) if source is None else source
-    if not Path(path).is_file():
-        raise ConfigError(source, "<file>", "no such file")
+    here = "" if source == str(path) else f"{path}: "
     try:
-        raw = Path(path).read_bytes()
+        info = os.stat(path)
+    except FileNotFoundError:
+        link = os.path.islink(path)
+        raise ConfigError(source, field, f"{here}no such {what}" + (
+            " (a symbolic link to a missing file)" if link else "")) from None
+    except OSError as e:  # a loop of links, a component that is a file, permissions
+        raise ConfigError(source, field, f"{here}cannot read: {e.strerror or e}") from None
+    for test, reason in _FILE_TYPES:
+        if test(info.st_mode):
+            raise ConfigError(source, field, f"{here}{reason}")
+    if not stat.S_ISREG(info.st_mode):
+        raise ConfigError(source, field, f"{here}is not a regular file")
+    if max_bytes is not None and info.st_size > max_bytes:
+        raise ConfigError(source, field, f"{here}is {info.st_size:,} bytes; a {what} holds at "
+                          f"most {max_bytes:,} bytes")
+    return info.st_size
+
+
+def read_text(path: str | Path, source: str | None = None,
+              max_bytes: int = MAX_CONFIG_BYTES) -> str:
+    """The UTF-8 text of ``path`` (a UTF-8 byte-order mark is dropped), a regular file of at
+    most ``max_bytes`` bytes.
+
+    Raises:
+        ConfigError: naming the file: no such file, not a regular file (a folder, a FIFO,
+            a device), too big, unreadable, or not UTF-8 text.
+    """
+    source = str(path) if source is None else source
+    check_input_file(path, source, max_bytes=max_bytes)
+    try:
+        with open(path, "rb") as f:
+            raw = f.read(max_bytes + 1)  # the file may have grown since the check
     except OSError as e:
         raise ConfigError(source, "<file>", f"cannot read: {e.strerror or e}") from None
+    if len(raw) > max_bytes:
+        raise ConfigError(source, "<file>", f"holds more than {max_bytes:,} bytes")
     try:
         return raw.decode("utf-8-sig")
     except UnicodeDecodeError as e:
@@ -177,6 +247,13 @@ def load_typed(schema, *, filename: str | Path | None = None, data: str | None =
         source = str(filename) if filename is not None else "<string>"
     if filename is not None:
         data = read_text(filename, source)
+    elif len(data) > MAX_CONFIG_BYTES:
+        raise ConfigError(source, "<file>", f"holds {len(data):,} characters; at most "
+                          f"{MAX_CONFIG_BYTES:,} are read")
+    try:
+        _refuse_aliases(data)
+    except _YamlStructureError as e:
+        raise ConfigError(source, "<file>", str(e)) from None
     try:
         raw = yaml_load(data=data) if data.strip() else {}
     except Exception as e:
@@ -184,7 +261,7 @@ def load_typed(schema, *, filename: str | Path | None = None, data: str | None =
         raise ConfigError(source, "<file>", f"not valid YAML: {reason}") from None
     try:
         _check_duplicate_keys(data)
-    except _DuplicateKeyError as e:
+    except _YamlStructureError as e:
         raise ConfigError(source, "<file>", str(e)) from None
     if raw is None:  # only comments
         raw, data = {}, "{}"

@@ -29,6 +29,7 @@ from drake_exo.config_io import (
     COMMAND_LINE,
     ConfigError,
     check_finite,
+    check_input_file,
     check_nonnegative,
     check_positive,
     load_typed,
@@ -38,8 +39,9 @@ from drake_exo.laws.desired_trajectory import DesiredTrajectory, DesiredTrajecto
 from drake_exo.laws.kinematics import ArmKinematics, WorkspaceError
 from drake_exo.resources import SCENARIOS_DIR
 
-__all__ = ["DEFAULT_SCENARIO", "INTEGRATION_SCHEMES", "MAX_DURATION", "SCENARIOS_DIR", "Override",
-           "Scenario", "blame_overrides", "load_scenario", "option_override", "scenario_path"]
+__all__ = ["DEFAULT_SCENARIO", "INTEGRATION_SCHEMES", "MAX_DESCRIPTION", "MAX_DURATION",
+           "SCENARIOS_DIR", "Override", "Scenario", "blame_overrides", "load_scenario",
+           "option_override", "scenario_path"]
 
 DEFAULT_SCENARIO = SCENARIOS_DIR / "subject1.yaml"
 #: Drake's integration schemes (``simulator.integration_scheme``, ``--integrator``).
@@ -49,6 +51,9 @@ MAX_DURATION = 86400.0
 #: Smallest ``simulator.max_step_size`` [s]: below it a run of MAX_DURATION would need more
 #: than 10¹⁰ steps, i.e. it stalls.
 MIN_MAX_STEP_SIZE = 1e-6
+#: Longest ``description`` [characters]: a line that titles figures and reports; it is
+#: copied into summary.json and scenario.yaml.
+MAX_DESCRIPTION = 1000
 
 
 def _default_simulator() -> SimulatorConfig:
@@ -98,6 +103,10 @@ class Scenario:
         x_d*(t) inside the arm's workspace over the run."""
         check_positive(self.source, "duration", self.duration, maximum=MAX_DURATION, unit=" s")
         check_nonnegative(self.source, "seed", self.seed, maximum=2**63 - 1)
+        if len(self.description) > MAX_DESCRIPTION:
+            raise ConfigError(self.source, "description",
+                              f"holds {len(self.description):,} characters; at most "
+                              f"{MAX_DESCRIPTION:,} (it titles figures and reports)")
         sim = self.simulator
         if sim.integration_scheme not in INTEGRATION_SCHEMES:
             raise ConfigError(self.source, "simulator.integration_scheme",
@@ -222,8 +231,7 @@ def load_scenario(name_or_path: str | Path | None = None,
     stands for one: ``option_override``). An error in a value an override gave names that
     option (``command line (--set controller.k_d=-1)``), not the file."""
     path = scenario_path(name_or_path)
-    if not path.is_file():
-        raise ConfigError(str(path), "<file>", "no such scenario file")
+    check_input_file(path, what="scenario file")
     scenario = load_typed(Scenario, filename=path)
     text = read_text(path)
     if not any(line.strip() and not line.lstrip().startswith("#")

@@ -24,7 +24,14 @@ from pydrake.symbolic import max as symbolic_max
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import SymbolicVectorSystem
 
-from drake_exo.config_io import ConfigError, check_nonnegative, check_positive, load_typed
+from drake_exo.config_io import (
+    MAX_CONFIG_BYTES,
+    ConfigError,
+    check_input_file,
+    check_nonnegative,
+    check_positive,
+    load_typed,
+)
 from drake_exo.laws.kinematics import ArmKinematics
 from drake_exo.resources import MODELS_DIR, resolve_path
 
@@ -77,9 +84,8 @@ class SubjectConfig:
         subject is known and the masses are positive; returns the model's geometry (for the
         scenario's cross-section checks)."""
         for field in ("model", "subjects_file", "anthropometry_file"):
-            path = resolve_path(getattr(self, field))
-            if not path.is_file():
-                raise ConfigError(source, f"subject.{field}", f"no such file: {path}")
+            check_input_file(resolve_path(getattr(self, field)), source, f"subject.{field}",
+                             MAX_CONFIG_BYTES if field != "model" else None)
         plant = MultibodyPlant(time_step=0.0)
         model_path = resolve_path(self.model)
         try:

@@ -30,7 +30,13 @@ from pydrake.systems.framework import (
 from pydrake.systems.primitives import ConstantVectorSource
 
 from drake_exo.blocks.force_sensor import ForceSensor, ForceSensorConfig
-from drake_exo.config_io import ConfigError, check_nonnegative, check_positive, read_text
+from drake_exo.config_io import (
+    ConfigError,
+    check_input_file,
+    check_nonnegative,
+    check_positive,
+    read_text,
+)
 from drake_exo.laws.desired_trajectory import DesiredTrajectory
 from drake_exo.laws.kinematics import ArmKinematics
 from drake_exo.resources import resolve_path
@@ -42,6 +48,10 @@ __all__ = ["CSV_COLUMNS", "KINDS", "AddHumanForce", "ForcePulse", "HumanForceBlo
 
 #: Values of ``HumanForceConfig.kind``.
 KINDS = ("none", "pulses", "virtual_human", "csv")
+#: Most pulses a scenario may script: every evaluation of F_h sums all of them in Python.
+MAX_PULSES = 1000
+#: Largest force recording read [bytes]: about 5 million samples at 20 bytes a line.
+MAX_CSV_BYTES = 100 << 20
 
 
 def smoothstep(u: float) -> float:
@@ -265,7 +275,7 @@ def load_force_record(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
             fewer than 2 samples).
     """
     source = str(path)
-    text = read_text(path)  # UTF-8; a byte-order mark before the header is dropped
+    text = read_text(path, max_bytes=MAX_CSV_BYTES)  # UTF-8; a byte-order mark is dropped
     rows = [(n, row) for n, row in enumerate(csv.reader(io.StringIO(text, newline="")), start=1)
             if any(cell.strip() for cell in row)]
     if not rows:
@@ -369,6 +379,9 @@ class HumanForceConfig:
         if self.kind not in KINDS:
             raise ConfigError(source, "human_force.kind",
                               f"must be one of {', '.join(KINDS)}; got {self.kind!r}")
+        if len(self.pulses) > MAX_PULSES:
+            raise ConfigError(source, "human_force.pulses",
+                              f"holds {len(self.pulses):,} pulses; at most {MAX_PULSES:,}")
         for i, pulse in enumerate(self.pulses):
             pulse.validate(source, f"human_force.pulses[{i}]")
         self.virtual_human.validate(source)
@@ -381,8 +394,7 @@ class HumanForceConfig:
                 raise ConfigError(source, "human_force.csv_file",
                                   "kind is 'csv' but no csv_file is given")
             path = resolve_csv(self.csv_file, source)
-            if not path.is_file():
-                raise ConfigError(source, "human_force.csv_file", f"no such file: {path}")
+            check_input_file(path, source, "human_force.csv_file", MAX_CSV_BYTES, "CSV file")
             load_force_record(path)
 
 

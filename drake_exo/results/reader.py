@@ -6,13 +6,22 @@ input), the signals (every array ``verify`` needs, one row per sample) and the s
 """
 
 import copy
+import dataclasses
 import json
+import os
 from pathlib import Path
 
 import numpy as np
 
 from drake_exo.blocks.controller_config import DIAGNOSTICS, ControllerConfig
-from drake_exo.config_io import ConfigError, check_finite, load_typed, read_text
+from drake_exo.config_io import (
+    ConfigError,
+    check_finite,
+    check_input_file,
+    load_typed,
+    read_text,
+)
+from drake_exo.laws.controller_parameters import controller_layout
 from drake_exo.results.folder import MARKER, read_marker
 from drake_exo.scenario import Scenario
 
@@ -31,15 +40,62 @@ def latch_times(latch_time: np.ndarray) -> np.ndarray:
     return np.unique(values[values >= 0.0])
 
 
-#: Signals ``verify`` reads, with their number of columns (samples × columns; None: any).
-_SIGNAL_COLUMNS = {"state": 4, "q_r": 2, "qdot_r": 2, "tau": 2, "tau_command": 2, "f_dis": 2,
-                   "F_h": 2, "gap": 1, "residual": 1, "latch_time": 1, "diagnostics": None,
-                   "adaptive_state": None}
+#: Signals ``verify`` and ``replay`` read, with their number of columns (samples × columns;
+#: None: any, "diagnostics": one per ``DIAGNOSTICS`` entry). Each is required.
+_SIGNAL_COLUMNS = {"state": 4, "q_r": 2, "qdot_r": 2, "tau": 2, "tau_command": 2, "tau_e": 2,
+                   "f_dis": 2, "F_h": 2, "F_measured": 2, "x_d": 2, "x_d_star": 2, "q_d": 2,
+                   "q_d_star": 2, "joint_reference": 6, "gap": 1, "residual": 1,
+                   "latch_time": 1, "diagnostics": "diagnostics", "adaptive_state": None}
+#: Signals some runs do not log (older results folders, faulty encoders only), with their
+#: columns ("adaptive_state": as many as ``adaptive_state``).
+_OPTIONAL_COLUMNS = {"measured_state": 4, "adaptive_state_derivative": "adaptive_state",
+                     "state_adaptive": 4, "joint_reference_adaptive": 6, "tau_e_adaptive": 2,
+                     "tau_adaptive": 2, "tau_command_adaptive": 2, "f_dis_adaptive": 2,
+                     "F_h_adaptive": 2, "diagnostics_adaptive": "diagnostics",
+                     "measured_state_adaptive": 4}
+#: The two sample-time arrays: ``t`` (every signal) and ``t_adaptive`` (the adaptive state's
+#: samples, every ``weights_log_period``, a subset of ``t``).
+_TIMES = ("t", "t_adaptive")
+
+
+def _grid(name: str) -> str:
+    """The sample times of signal ``name``."""
+    adaptive = name in ("adaptive_state", "adaptive_state_derivative") or name.endswith(
+        "_adaptive")
+    return "t_adaptive" if adaptive else "t"
+
+
+def _check_times(source: str, name: str, t: np.ndarray) -> None:
+    if t.ndim != 1 or len(t) < 2:
+        raise ConfigError(source, name, f"needs at least 2 sample times in one row, got shape "
+                          f"{t.shape}")
+    steps = np.diff(t)
+    bad = np.flatnonzero(~(steps > 0))
+    if len(bad):
+        i = int(bad[0]) + 1
+        raise ConfigError(source, name, f"sample times must increase strictly: sample {i} "
+                          f"(t = {float(t[i]):.9g} s) follows t = {float(t[i - 1]):.9g} s")
+
+
+def _check_values(source: str, name: str, a: np.ndarray, t: np.ndarray) -> None:
+    """Real numbers (not complex, bool or text), every one finite."""
+    if a.dtype.kind not in "fiu":
+        raise ConfigError(source, name, f"expected real numbers, got {a.dtype} values")
+    finite = np.isfinite(a)
+    if not np.all(finite):
+        i = int(np.argwhere(~finite)[0][0])
+        when = f" (t = {t[i]:.6g} s)" if a.ndim >= 1 and i < len(t) else ""
+        value = float(a.flat[np.argmin(finite)])
+        raise ConfigError(source, name, f"holds a non-finite value ({value}) at sample {i}"
+                          f"{when}: not what drake-exo simulate writes")
 
 
 def _load_signals(path: Path) -> dict[str, np.ndarray]:
-    """signals.npz, checked: readable, every signal ``verify`` needs, one row per sample."""
+    """signals.npz, checked: a regular file that numpy reads; every signal ``verify`` and
+    ``replay`` need; every array real and finite, one row per sample of its time grid, with
+    its number of columns; sample times strictly increasing, the adaptive ones on ``t``."""
     source = str(path)
+    check_input_file(path)
     try:
         with np.load(path, allow_pickle=False) as data:
             signals = {k: np.asarray(data[k]) for k in data.files}
@@ -47,25 +103,40 @@ def _load_signals(path: Path) -> dict[str, np.ndarray]:
         raise ConfigError(source, "<file>", f"not a readable signals file "
                           f"({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})"
                           ) from None
-    columns = dict(_SIGNAL_COLUMNS, diagnostics=len(DIAGNOSTICS))
-    for name in ("t", "t_adaptive"):
+    for name in _TIMES:
         if name not in signals:
             raise ConfigError(source, name, "missing: the file is incomplete")
-        t = signals[name]
-        if t.ndim != 1 or len(t) < 2 or not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0):
-            raise ConfigError(source, name, f"must be at least 2 finite, non-decreasing sample "
-                              f"times, got shape {t.shape}")
-    for name, width in columns.items():
+        _check_values(source, name, signals[name], signals[name])
+        _check_times(source, name, signals[name])
+    t, t_adaptive = signals["t"], signals["t_adaptive"]
+    on_grid = np.clip(np.searchsorted(t, t_adaptive - 1e-9), 0, len(t) - 1)
+    off = np.flatnonzero(~(np.abs(t[on_grid] - t_adaptive) < 1e-9))
+    if len(off):
+        raise ConfigError(source, "t_adaptive", f"sample {int(off[0])} (t = "
+                          f"{float(t_adaptive[off[0]]):.9g} s) is not one of the sample times "
+                          "'t'")
+    for name in _SIGNAL_COLUMNS:
         if name not in signals:
             raise ConfigError(source, name, "missing: the file is incomplete")
-        rows = len(signals["t_adaptive" if name == "adaptive_state" else "t"])
+    widths = {"diagnostics": len(DIAGNOSTICS)}
+    for name, a in signals.items():
+        if name in _TIMES:
+            continue
+        times = signals[_grid(name)]
+        if a.ndim not in (1, 2) or a.shape[0] != len(times):
+            raise ConfigError(source, name, f"expected one row per sample of "
+                              f"'{_grid(name)}' ({len(times)}), got shape {a.shape}")
+        _check_values(source, name, a, times)
+    widths["adaptive_state"] = signals["adaptive_state"].shape[-1]
+    for name, width in (*_SIGNAL_COLUMNS.items(), *_OPTIONAL_COLUMNS.items()):
+        if name not in signals:
+            continue
         a = signals[name]
-        if a.ndim != 2 or a.shape[0] != rows or (width is not None and a.shape[1] != width):
-            raise ConfigError(source, name, f"expected {rows} samples × "
+        width = widths.get(width, width) if isinstance(width, str) else width
+        if a.ndim != 2 or (width is not None and a.shape[1] != width):
+            raise ConfigError(source, name, f"expected {len(signals[_grid(name)])} samples × "
                               f"{width if width is not None else 'N'} columns, got shape "
                               f"{a.shape}")
-        if not np.issubdtype(a.dtype, np.number):
-            raise ConfigError(source, name, f"expected numbers, got {a.dtype}")
     return signals
 
 
@@ -96,31 +167,58 @@ def load_results(results: Path, with_summary: bool = False):
     """
     results = Path(results)
     if not results.is_dir():
-        raise ConfigError(str(results), "<folder>", "no such folder")
+        raise ConfigError(str(results), "<folder>", "is not a folder" if os.path.lexists(
+            results) else "no such folder")
     marker = read_marker(results)
     if marker is None or marker.get("kind") != "results":
         raise ConfigError(str(results / MARKER), "<file>",
                           "missing or not a results marker: not a results folder written by "
                           "'drake-exo simulate'")
     for name in ("scenario.yaml", "signals.npz", "summary.json"):
-        if not (results / name).is_file():
+        if not os.path.lexists(results / name):
             raise ConfigError(str(results / name), "<file>",
                               "no such file: the results folder is incomplete")
+        check_input_file(results / name)
     scenario = load_typed(Scenario, filename=results / "scenario.yaml")
     scenario.source = str(results / "scenario.yaml")
     _check_scenario_numbers(scenario)
     signals = _load_signals(results / "signals.npz")
+    _check_state_width(scenario, signals, str(results / "signals.npz"))
     summary = _load_summary(results / "summary.json")
     return (scenario, signals, summary) if with_summary else (scenario, signals)
 
 
+#: The controller's gains whose ranges ``verify`` reports as claims (Theorem 4, (43)): in a
+#: results folder they need only be finite numbers of the right size.
+_CLAIMED_GAINS = ("k_d", "K1", "K2", "Kr", "K_d", "Gamma_D", "Gamma_C", "Gamma_G", "Gamma_d",
+                  "theta_D", "theta_C", "theta_G", "theta_d")
+
+
+def _check_state_width(scenario: Scenario, signals: dict, source: str) -> None:
+    """The logged adaptive state has the width the scenario's controller gives it: the
+    layout of ``laws.controller_parameters`` (blf_nn, blf_fixed), none for the PD laws."""
+    config = scenario.controller
+    if config.kind in ("blf_nn", "blf_fixed"):
+        geometry = scenario.subject.validate(scenario.source)
+        width = controller_layout(config, geometry).num_states
+    else:
+        width = 0
+    got = signals["adaptive_state"].shape[1]
+    if got != width:
+        raise ConfigError(source, "adaptive_state", f"has {got} columns; the controller of "
+                          f"{scenario.source} ({config.kind}) has {width} states: the file "
+                          "and the scenario are not of the same run")
+
+
 def _check_scenario_numbers(scenario: Scenario) -> None:
-    """Every section but the controller must pass the scenario's own validation; the
-    controller's values must be numbers of the right size (the gains' *ranges* are claims,
-    not errors). A relative ``csv_file`` resolved against the original scenario's folder,
-    and ‖z1(0)‖ against k_d (a claim), are not checked here."""
+    """Every section must pass the scenario's own validation but for the controller's gains,
+    which must be numbers of the right size (their *ranges* are claims, not errors). A
+    relative ``csv_file`` resolved against the original scenario's folder, and ‖z1(0)‖
+    against k_d (a claim), are not checked here."""
     probe = copy.copy(scenario)
-    probe.controller = ControllerConfig()
+    defaults = ControllerConfig()
+    probe.controller = dataclasses.replace(scenario.controller, **{
+        name: getattr(defaults, name) for name in _CLAIMED_GAINS})
     try:
         probe.validate()
     except ConfigError as e:

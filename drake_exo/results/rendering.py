@@ -13,6 +13,7 @@ import pygraphviz
 from pydrake.systems.framework import Diagram
 
 from drake_exo.diagram import BLOCKS
+from drake_exo.results.folder import write_output_file
 
 __all__ = ["SUFFIXES", "render_diagram"]
 
@@ -66,10 +67,13 @@ def _clustered_graph(diagram: Diagram, blocks: Mapping[str, tuple[str, ...]]
 
 
 def render_diagram(diagram: Diagram, path: str | Path, depth: int = 2,
-                   blocks: Mapping[str, tuple[str, ...]] | None = None) -> Path:
-    """Writes ``diagram`` to ``path`` (.svg or .png): ``depth`` 1 the blocks of Fig. 2 and
-    the signals between them, 2 every system in its block's cluster. ``blocks`` maps block
-    name → system names (default ``diagram.BLOCKS``).
+                   blocks: Mapping[str, tuple[str, ...]] | None = None,
+                   overwrite: bool = False, option: str = "--out") -> Path:
+    """Writes ``diagram`` to ``path`` (.svg or .png), atomically and with the marker of a
+    diagram (``results.folder.write_output_file``: an existing file is replaced only if it
+    is an earlier diagram of ours, or with ``overwrite``): ``depth`` 1 the blocks of Fig. 2
+    and the signals between them, 2 every system in its block's cluster. ``blocks`` maps
+    block name → system names (default ``diagram.BLOCKS``).
 
     Raises ValueError for another suffix.
     """
@@ -80,6 +84,5 @@ def render_diagram(diagram: Diagram, path: str | Path, depth: int = 2,
     blocks = BLOCKS if blocks is None else blocks
     graph = _block_graph(diagram, blocks) if depth == 1 else _clustered_graph(diagram, blocks)
     graph.graph_attr.update(rankdir="LR", fontname="Helvetica")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    graph.draw(str(path), format=path.suffix[1:], prog="dot")
-    return path
+    data = graph.draw(format=path.suffix[1:], prog="dot")
+    return write_output_file(path, data, "diagram", overwrite=overwrite, option=option)

@@ -20,8 +20,6 @@ Replay reads logged signals only: it re-runs nothing.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -40,14 +38,15 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_exo.blocks.exoskeleton import HANDLE_BODY, AddExoskeletonPlant
-from drake_exo.config_io import ConfigError
+from drake_exo.config_io import COMMAND_LINE, ConfigError
 from drake_exo.laws.desired_trajectory import DesiredTrajectory
+from drake_exo.results.folder import check_output_file, write_output_file
 from drake_exo.results.reader import load_results
 from drake_exo.scenario import Scenario
 
-__all__ = ["BACKGROUND", "MIN_FORCE", "arrow_pose", "frame_indices", "open_meshcat",
-           "record_replay", "replay_html", "replay_results", "ribbon", "set_view",
-           "write_replay"]
+__all__ = ["BACKGROUND", "MAX_FORCE_SCALE", "MIN_FORCE", "arrow_pose", "check_options",
+           "frame_indices", "logged_rate", "open_meshcat", "record_replay", "replay_html",
+           "replay_results", "ribbon", "set_view", "write_replay"]
 
 #: The scene's background colour (solid, so a screenshot can tell the drawn scene from it:
 #: ``results.chromium.drawn_fraction``).
@@ -56,6 +55,9 @@ BACKGROUND = (1.0, 1.0, 1.0)
 MIN_FORCE = 0.2
 #: Drake's own Meshcat ports are tried first; then these, for a machine where those are taken.
 FALLBACK_PORTS = range(7100, 7200)
+#: Largest arrow length per newton [m/N]: at 1 m/N a 10 N push already draws a 10 m arrow
+#: beside a 0.6 m arm.
+MAX_FORCE_SCALE = 1.0
 
 _X_D_STAR_RGBA = Rgba(0.35, 0.35, 0.35, 1.0)
 _X_D_RGBA = Rgba(0.85, 0.1, 0.1, 1.0)
@@ -101,6 +103,30 @@ def ribbon(xz: np.ndarray, width: float, y: float = 0.0) -> tuple[np.ndarray, np
     faces = np.hstack([np.vstack([2 * i, 2 * i + 1, 2 * i + 2]),
                        np.vstack([2 * i + 1, 2 * i + 3, 2 * i + 2])]).astype(np.int32)
     return vertices, faces
+
+
+def logged_rate(t: np.ndarray) -> float:
+    """Samples per second of the logged signals: their count over the span, less one (inf
+    for a single sample)."""
+    span = float(t[-1] - t[0]) if len(t) > 1 else 0.0
+    return (len(t) - 1) / span if span > 0 else float("inf")
+
+
+def check_options(t: np.ndarray, force_scale: float, frame_rate: float) -> None:
+    """Raises ConfigError naming ``--force-scale`` or ``--frame-rate``: the arrow's scale in
+    (0, MAX_FORCE_SCALE] m/N; the frame rate > 0 and at most the signals' logged rate (a
+    frame between two samples would repeat one: 10¹² frames/s asked for terabytes)."""
+    if not (np.isfinite(force_scale) and 0 < force_scale <= MAX_FORCE_SCALE):
+        raise ConfigError(COMMAND_LINE, "--force-scale", f"needs a length per newton in "
+                          f"(0, {MAX_FORCE_SCALE:g}] m/N, got {force_scale!r}")
+    rate = logged_rate(np.asarray(t))
+    if not (np.isfinite(frame_rate) and frame_rate > 0):
+        raise ConfigError(COMMAND_LINE, "--frame-rate", f"needs > 0 frames per second, got "
+                          f"{frame_rate!r}")
+    if frame_rate > rate * (1 + 1e-9):
+        raise ConfigError(COMMAND_LINE, "--frame-rate", f"{frame_rate:g} frames/s is more "
+                          f"than the {rate:.6g} samples/s the signals were logged at; "
+                          f"at most {rate:.6g}")
 
 
 def frame_indices(t: np.ndarray, frame_rate: float) -> np.ndarray:
@@ -160,10 +186,7 @@ def record_replay(meshcat: Meshcat, scenario: Scenario, signals: dict[str, np.nd
     if missing:
         raise ConfigError("signals.npz", missing[0], "missing: not written by drake-exo "
                           "simulate")
-    if not (np.isfinite(force_scale) and force_scale > 0):
-        raise ConfigError("--force-scale", "force_scale", f"needs > 0, got {force_scale!r}")
-    if not (np.isfinite(frame_rate) and frame_rate > 0):
-        raise ConfigError("--frame-rate", "frame_rate", f"needs > 0, got {frame_rate!r}")
+    check_options(signals["t"], force_scale, frame_rate)
     builder = DiagramBuilder()
     exo = AddExoskeletonPlant(builder, scenario.subject)
     MeshcatVisualizer.AddToBuilder(
@@ -221,25 +244,20 @@ def replay_html(scenario: Scenario, signals: dict[str, np.ndarray], **options) -
         del meshcat
 
 
-def write_replay(html: str, out: str | Path) -> Path:
-    """Writes ``html`` to ``out`` atomically (a hidden temporary file renamed into place)."""
-    out = Path(out).resolve()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".partial", dir=out.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(html)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 would differ from the other results
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return out
+def write_replay(html: str, out: str | Path, overwrite: bool = False,
+                 option: str = "--out") -> Path:
+    """Writes ``html`` to ``out`` atomically with the marker of a replay
+    (``results.folder.write_output_file``): an existing file is replaced only if it is an
+    earlier replay of ours, or with ``overwrite``."""
+    return write_output_file(out, html, "replay", overwrite=overwrite, option=option)
 
 
-def replay_results(results: str | Path, out: str | Path, **options) -> Path:
-    """``drake-exo replay``: the replay of a results folder, written to ``out``."""
+def replay_results(results: str | Path, out: str | Path, overwrite: bool = False,
+                   **options) -> Path:
+    """``drake-exo replay``: the replay of a results folder, written to ``out``. The
+    target and the options are checked before the replay is drawn."""
+    check_output_file(out, "replay", (".html",), overwrite=overwrite, what="the replay")
     scenario, signals = load_results(Path(results))
-    return write_replay(replay_html(scenario, signals, **options), out)
+    check_options(signals["t"], options.get("force_scale", 0.02),
+                  options.get("frame_rate", 50.0))
+    return write_replay(replay_html(scenario, signals, **options), out, overwrite)
