@@ -20,7 +20,6 @@ controller and reshaping setting; hatched where the barrier broke).
 
 import argparse
 import json
-import math
 import os
 import sys
 import tempfile
@@ -29,7 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from drake_exo.blocks.controller_config import CONTROLLER_KINDS
-from drake_exo.config_io import ConfigError
+from drake_exo.cli import run_guarded
+from drake_exo.config_io import COMMAND_LINE, ConfigError
 from drake_exo.laws.kinematics import WorkspaceError
 from drake_exo.results.folder import StagedFolder
 from drake_exo.scenario import SCENARIOS_DIR, load_scenario, option_override
@@ -198,7 +198,7 @@ def _names(text: str | None, allowed: list[str], what: str) -> list[str]:
     names = [n.strip() for n in text.split(",") if n.strip()]
     unknown = [n for n in names if n not in allowed]
     if unknown or not names:
-        raise ConfigError(f"--{what}", what, f"unknown {unknown or text!r}; known: "
+        raise ConfigError(COMMAND_LINE, f"--{what}", f"unknown {unknown or text!r}; known: "
                           f"{', '.join(allowed)}")
     return names
 
@@ -217,18 +217,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--controllers", default=None,
                         help=f"comma-separated subset of {', '.join(CONTROLLER_KINDS)}")
     args = parser.parse_args(argv)
-    try:
-        names = _names(args.scenarios, shipped_scenarios() + list(VARIANTS), "scenarios")
-        kinds = _names(args.controllers, list(CONTROLLER_KINDS), "controllers")
-        if args.duration is not None and not (math.isfinite(args.duration)
-                                              and args.duration > 0):
-            raise ConfigError("--duration", "duration", f"needs > 0, got {args.duration}")
-        for name in names:  # bad scenarios fail before any simulation
-            make_scenario(name, kinds[0], True, args.duration)
-        folder = StagedFolder(args.out, "baselines", args.overwrite)
-    except (ConfigError, OSError) as e:
-        print(f"baselines: error: {e}", file=sys.stderr)
-        return 2
+    return run_guarded(lambda: _run(args), "baselines")
+
+
+def _run(args) -> int:
+    names = _names(args.scenarios, shipped_scenarios() + list(VARIANTS), "scenarios")
+    kinds = _names(args.controllers, list(CONTROLLER_KINDS), "controllers")
+    for name in names:  # bad scenarios (and --duration) fail before any simulation
+        make_scenario(name, kinds[0], True, args.duration)
+    folder = StagedFolder(args.out, "baselines", args.overwrite)
     try:
         _run_all(names, kinds, args.duration, folder.path)
     except BaseException:

@@ -19,7 +19,6 @@ process (its own peak memory, ru_maxrss); capped runs are reported as capped. Li
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import matplotlib
@@ -28,8 +27,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 from bench import benchmarks as bm
 
-from drake_exo.config_io import ConfigError
+from drake_exo.cli import run_guarded
+from drake_exo.config_io import COMMAND_LINE, ConfigError
 from drake_exo.results.folder import StagedFolder
+from drake_exo.scenario import load_scenario
 
 #: The benchmarks ``--only`` may name.
 BENCHMARKS = ("B1", "B2", "B3", "B4", "B5", "B6")
@@ -227,14 +228,19 @@ def main(argv=None) -> int:
     parser.add_argument("--overwrite", action="store_true",
                         help="replace --out if it is an earlier drake-exo output folder")
     args = parser.parse_args(argv)
+    return run_guarded(lambda: _guarded(args), "benchmarks")
+
+
+def _guarded(args) -> int:
     which = {s.strip().upper() for s in args.only.split(",")}
     if which - set(BENCHMARKS):
-        parser.error(f"--only: unknown {', '.join(sorted(which - set(BENCHMARKS)))}")
-    try:
-        folder = StagedFolder(args.out, "benchmarks", args.overwrite)
-    except (ConfigError, OSError) as e:
-        print(f"benchmarks: error: {e}", file=sys.stderr)
-        return 2
+        raise ConfigError(COMMAND_LINE, "--only", f"unknown "
+                          f"{', '.join(sorted(which - set(BENCHMARKS)))}; known: "
+                          f"{', '.join(BENCHMARKS)}")
+    # The overrides are checked here, once: inside a benchmark a bad one would only be a
+    # failed row of its table.
+    load_scenario(None, args.set)
+    folder = StagedFolder(args.out, "benchmarks", args.overwrite)
     try:
         _run(args, which, folder.path)
     except BaseException:

@@ -8,17 +8,26 @@ with ``reshaping.enabled`` true and false, and prints ∫‖F_h‖² dt [N² s] 
 
 import argparse
 import json
+import sys
 
 from drake_exo.cli import run_guarded
-from drake_exo.config_io import COMMAND_LINE, check_positive
 from drake_exo.results.writer import summarize
-from drake_exo.scenario import MAX_DURATION, load_scenario
+from drake_exo.scenario import load_scenario, option_override
 from drake_exo.simulation import simulate
 
 
-def human_effort(scenario_name: str, reshaping: bool, duration: float | None) -> dict:
-    scenario = load_scenario(scenario_name, [f"reshaping.enabled={str(reshaping).lower()}"])
-    summary = summarize(simulate(scenario, duration=duration))
+def load(scenario_name: str, reshaping: bool, duration: float | None):
+    """The scenario ``scenario_name`` with reshaping on or off (``duration`` [s] overrides
+    the scenario's, as ``--duration``: errors name that option)."""
+    overrides = [f"reshaping.enabled={str(reshaping).lower()}"]
+    if duration is not None:
+        overrides.append(option_override("duration", duration, f"--duration {duration:g}"))
+    return load_scenario(scenario_name, overrides)
+
+
+def human_effort(scenario) -> dict:
+    """∫‖F_h‖² dt and the tracking figures of one run of ``scenario``."""
+    summary = summarize(simulate(scenario))
     return {key: summary[key] for key in ("human_effort", "rms_error_rad", "max_z1_norm",
                                           "real_time_factor")}
 
@@ -30,13 +39,16 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     def run() -> int:
-        if args.duration is not None:
-            check_positive(COMMAND_LINE, "--duration", args.duration, maximum=MAX_DURATION)
-        on = human_effort(args.scenario, True, args.duration)
-        off = human_effort(args.scenario, False, args.duration)
+        scenarios = [load(args.scenario, on, args.duration) for on in (True, False)]
+        on, off = (human_effort(scenario) for scenario in scenarios)
+        # No force at all with reshaping off (no push within --duration): no ratio.
+        ratio = on["human_effort"] / off["human_effort"] if off["human_effort"] > 0 else None
+        if ratio is None:
+            print("human_effort: note: the human applied no force with reshaping off, so "
+                  "the ratio is undefined (null); is there a push within the run?",
+                  file=sys.stderr)
         print(json.dumps({"reshaping_on": on, "reshaping_off": off,
-                          "effort_ratio_on_over_off": on["human_effort"] / off["human_effort"]},
-                         indent=1))
+                          "effort_ratio_on_over_off": ratio}, indent=1))
         return 0
 
     return run_guarded(run, "human_effort")

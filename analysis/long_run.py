@@ -27,7 +27,8 @@ from pathlib import Path
 import numpy as np
 import psutil
 
-from drake_exo.config_io import ConfigError
+from drake_exo.cli import run_guarded
+from drake_exo.config_io import COMMAND_LINE, ConfigError, check_positive
 from drake_exo.results.writer import ResultsWriter, summarize
 from drake_exo.scenario import load_scenario, option_override
 from drake_exo.simulation import ADAPTIVE_PORTS, simulate
@@ -60,19 +61,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--weights-log-period", type=float, default=1.0, help="[s]")
     parser.add_argument("--no-figures", action="store_true")
     args = parser.parse_args(argv)
-    if not 0.0 < args.growth_from < args.duration:
-        print("long_run: error: --growth-from must lie inside (0, --duration)", file=sys.stderr)
-        return 2
+    return run_guarded(lambda: _run(args), "long_run")
 
+
+def _run(args) -> int:
     scenario = load_scenario(args.scenario, [option_override(
         "duration", args.duration, f"--duration {args.duration:g}")])
+    if not 0.0 < args.growth_from < args.duration:
+        raise ConfigError(COMMAND_LINE, "--growth-from", f"must lie inside (0, --duration "
+                          f"{args.duration:g}), got {args.growth_from:g}")
+    # The adaptive states are 1542 columns: below the signals' own 0.01 s period the log
+    # alone would outgrow memory on a long run.
+    check_positive(COMMAND_LINE, "--weights-log-period", args.weights_log_period,
+                   minimum=0.01, maximum=args.duration, unit=" s")
     process = psutil.Process()
     rss: list[tuple[float, float]] = []  # (simulated time [s], RSS [bytes])
-    try:
-        writer = ResultsWriter(args.out, overwrite=args.overwrite)
-    except (ConfigError, OSError) as e:
-        print(f"long_run: error: {e}", file=sys.stderr)
-        return 2
+    writer = ResultsWriter(args.out, overwrite=args.overwrite)
     start = time.perf_counter()
     try:
         result = simulate(scenario, progress=True, weights_log_period=args.weights_log_period,

@@ -16,21 +16,29 @@ import argparse
 import sys
 from pathlib import Path
 
-from drake_exo.campaign.runner import run_campaign
+from drake_exo.campaign.runner import DEFAULT_CONNECT_TIMEOUT, run_campaign
 from drake_exo.campaign.spec import CampaignSpec
+from drake_exo.cli import EXIT_INTERRUPTED, EXIT_TERMINATED, Terminated, run_guarded
 from drake_exo.config_io import COMMAND_LINE, ConfigError
+
+#: The option of each field of CampaignSpec (errors name the option, not the field).
+OPTIONS = {"runs": "--runs", "duration": "--duration", "seed": "--seed",
+           "mass_scale_spread": "--mass-spread", "disturbance_amplitude": "--disturbance",
+           "pulse_count": "--pulses", "pulse_onset": "--onset", "pulse_force": "--force",
+           "initial_error_fraction": "--initial-error", "scenario": "--scenario"}
 
 
 def parse_draw(text: str) -> tuple[str, float, float]:
-    """``FIELD=LOW,HIGH`` -> (FIELD, LOW, HIGH)."""
+    """``FIELD=LOW,HIGH`` -> (FIELD, LOW, HIGH); the values are checked by
+    ``campaign.spec.check_draw`` (finite, ordered, a numeric field)."""
     field, sep, rng = text.partition("=")
     try:
         low, high = (float(v) for v in rng.split(","))
     except ValueError:
         raise argparse.ArgumentTypeError(f"--draw {text!r}: expected FIELD=LOW,HIGH") from None
-    if not sep or not field or not low <= high:
-        raise argparse.ArgumentTypeError(f"--draw {text!r}: expected FIELD=LOW,HIGH, LOW <= HIGH")
-    return field, low, high
+    if not sep or not field.strip():
+        raise argparse.ArgumentTypeError(f"--draw {text!r}: expected FIELD=LOW,HIGH")
+    return field.strip(), low, high
 
 
 def make_parser(d: CampaignSpec) -> argparse.ArgumentParser:
@@ -45,6 +53,10 @@ def make_parser(d: CampaignSpec) -> argparse.ArgumentParser:
                              "(default: a local cluster)")
     parser.add_argument("--workers", type=int, default=None,
                         help="local cluster size (default: one worker per core)")
+    parser.add_argument("--connect-timeout", type=float, default=DEFAULT_CONNECT_TIMEOUT,
+                        metavar="SECONDS",
+                        help="how long --scheduler has to answer (default "
+                             f"{DEFAULT_CONNECT_TIMEOUT:g} s)")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace --out if it is an earlier drake-exo campaign folder")
     parser.add_argument("--resume", action="store_true",
@@ -84,27 +96,22 @@ def spec_from_args(args, d: CampaignSpec) -> CampaignSpec:
 
 
 def run(spec: CampaignSpec, args) -> int:
-    """Runs the campaign; 0 when it completes, 2 on bad input, 130 when interrupted."""
-    options = {"runs": "--runs", "duration": "--duration", "seed": "--seed",
-               "mass_scale_spread": "--mass-spread", "disturbance_amplitude": "--disturbance",
-               "pulse_count": "--pulses", "pulse_onset": "--onset", "pulse_force": "--force",
-               "initial_error_fraction": "--initial-error"}
+    """Runs the campaign; 0 when it completes. Bad input raises ConfigError (exit 2 through
+    ``run_guarded``); Ctrl-C and SIGTERM keep the finished runs and exit 130 and 143."""
     try:
-        try:
-            spec.validate()
-        except ConfigError as e:  # name the option that gave the value
-            raise ConfigError(COMMAND_LINE, options.get(e.field, e.field), e.reason) from None
+        spec.validate()
+    except ConfigError as e:  # name the option that gave the value
+        raise ConfigError(COMMAND_LINE, OPTIONS.get(e.field, e.field), e.reason) from None
+    try:
         run_campaign(spec, args.out, scheduler=args.scheduler, workers=args.workers,
-                     overwrite=args.overwrite,
-                     resume=args.resume, keep_runs=not args.no_run_folders,
-                     figures=not args.no_figures, progress=not args.quiet)
-    except ConfigError as e:
-        print(f"monte_carlo: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"\nmonte_carlo: interrupted; the finished runs are in {args.out / 'runs.jsonl'}"
-              f": rerun with --resume to complete the campaign", file=sys.stderr)
-        return 130
+                     overwrite=args.overwrite, resume=args.resume,
+                     keep_runs=not args.no_run_folders, figures=not args.no_figures,
+                     progress=not args.quiet, connect_timeout=args.connect_timeout)
+    except (KeyboardInterrupt, Terminated) as e:
+        what = "terminated (SIGTERM)" if isinstance(e, Terminated) else "interrupted"
+        print(f"\nmonte_carlo: {what}; the finished runs are in {args.out / 'runs.jsonl'}: "
+              "rerun with --resume to complete the campaign", file=sys.stderr)
+        return EXIT_TERMINATED if isinstance(e, Terminated) else EXIT_INTERRUPTED
     print((args.out / "campaign.md").read_text())
     return 0
 
@@ -112,10 +119,14 @@ def run(spec: CampaignSpec, args) -> int:
 def main(argv: list[str] | None = None) -> int:
     d = CampaignSpec()
     args = make_parser(d).parse_args(argv)
-    if len(args.disturbance) not in (1, 2):
-        print("monte_carlo: error: --disturbance takes one value or two", file=sys.stderr)
-        return 2
-    return run(spec_from_args(args, d), args)
+
+    def guarded() -> int:
+        if len(args.disturbance) not in (1, 2):
+            raise ConfigError(COMMAND_LINE, "--disturbance", f"takes one value or two (one "
+                              f"per joint), got {len(args.disturbance)}")
+        return run(spec_from_args(args, d), args)
+
+    return run_guarded(guarded, "monte_carlo")
 
 
 if __name__ == "__main__":

@@ -11,7 +11,9 @@ margins. The correct code is run the same two ways first: it must raise no alarm
 
 Writes DIR/<defect>/ (results folders with their verification), DIR/mutation_study.json and
 DIR/mutation_study.md (the table); prints the table. Exit status 1 if a defect went
-unflagged or the correct code raised an alarm.
+unflagged or the correct code raised an alarm. DIR follows the rules of every ``--out``
+(``drake_exo.results.folder``): a new or empty folder, or an earlier mutation study with
+``--overwrite``; it is staged and appears only when the study is complete.
 """
 
 import argparse
@@ -19,6 +21,10 @@ import json
 import sys
 from pathlib import Path
 
+from drake_exo.cli import run_guarded
+from drake_exo.config_io import COMMAND_LINE, ConfigError, check_positive
+from drake_exo.results.folder import StagedFolder
+from drake_exo.scenario import MAX_DURATION, load_scenario
 from drake_exo.verification.mutations import DEFECTS, run_defect
 
 
@@ -43,7 +49,10 @@ def table(records: list[dict]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--out", required=True,
+                        help="output folder (new or empty; an earlier one with --overwrite)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace --out if it is an earlier mutation study")
     parser.add_argument("--scenario", default="subject1")
     parser.add_argument("--duration", type=float, default=1.5,
                         help="simulated time per controller-defect run [s]")
@@ -51,27 +60,47 @@ def main(argv: list[str] | None = None) -> int:
                         help="simulated time per reshaping-defect run [s]")
     parser.add_argument("--only", default=None, help="comma-separated defect names")
     args = parser.parse_args(argv)
-    names = list(DEFECTS) if args.only is None else args.only.split(",")
+    return run_guarded(lambda: _run(args), "mutation_study")
+
+
+def _run(args) -> int:
+    names = list(DEFECTS) if args.only is None else [n.strip() for n in args.only.split(",")]
     unknown = [n for n in names if n not in DEFECTS]
-    if unknown:
-        print(f"--only: unknown defect(s) {', '.join(unknown)}; known: {', '.join(DEFECTS)}",
-              file=sys.stderr)
-        return 2
-    args.out.mkdir(parents=True, exist_ok=True)
+    if unknown or not names:
+        raise ConfigError(COMMAND_LINE, "--only", f"unknown defect(s) "
+                          f"{', '.join(unknown) or repr(args.only)}; known: "
+                          f"{', '.join(DEFECTS)}")
+    for option, value in (("--duration", args.duration),
+                          ("--reshaping-duration", args.reshaping_duration)):
+        check_positive(COMMAND_LINE, option, value, maximum=MAX_DURATION, unit=" s")
+    load_scenario(args.scenario)  # a bad scenario fails before any run
+    folder = StagedFolder(args.out, "mutation_study", args.overwrite)
+    try:
+        code = _study(args, names, folder.path)
+    except BaseException:
+        folder.abort()
+        raise
+    folder.commit()
+    return code
+
+
+def _study(args, names: list[str], out: Path) -> int:
+    """Every defect of ``names`` and the correct code, each into ``out``/<name>; the table
+    into ``out``."""
     records = []
     for reshaping in sorted({DEFECTS[n].reshaping for n in names}):
         # The correct code, run the way this kind of defect is: no alarm allowed.
         label = "none_reshaping" if reshaping else "none_controller"
         print(f"{label}: the correct code ...", flush=True)
         duration = args.reshaping_duration if reshaping else args.duration
-        record = run_defect(None, args.scenario, duration, args.out / label, reshaping)
+        record = run_defect(None, args.scenario, duration, out / label, reshaping)
         record["name"] = label
         records.append(record)
     for n in names:
         d = DEFECTS[n]
         duration = args.reshaping_duration if d.reshaping else args.duration
         print(f"defect {n}: {d.description} ...", flush=True)
-        records.append(run_defect(n, args.scenario, duration, args.out / n))
+        records.append(run_defect(n, args.scenario, duration, out / n))
     defects = [r for r in records if not r["name"].startswith("none")]
     caught = sum(bool(r["failed"]) for r in defects)
     false_alarms = [r for r in records if r["name"].startswith("none") and r["failed"]]
@@ -83,8 +112,8 @@ def main(argv: list[str] | None = None) -> int:
         table(records), "",
         "Rows `none_*`: the correct code, run as the defects are. \"Law replaced\" is the "
         "field of `drake_exo.laws.law_set.Laws` the defect swaps.", ""])
-    (args.out / "mutation_study.md").write_text(md)
-    (args.out / "mutation_study.json").write_text(json.dumps(
+    (out / "mutation_study.md").write_text(md)
+    (out / "mutation_study.json").write_text(json.dumps(
         dict(records=records, caught=caught, defects=len(defects),
              false_alarms=len(false_alarms)), indent=1, default=str))
     print(md)

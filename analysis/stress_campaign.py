@@ -24,14 +24,16 @@ workers and the pass rates by fault level: where the controller fails), OUT/marg
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
 
 from drake_exo.campaign.report import breakdown_by_draw
-from drake_exo.campaign.runner import run_campaign
+from drake_exo.campaign.runner import DEFAULT_CONNECT_TIMEOUT, run_campaign
 from drake_exo.campaign.spec import CampaignSpec
-from drake_exo.config_io import ConfigError
+from drake_exo.cli import EXIT_INTERRUPTED, EXIT_TERMINATED, Terminated, run_guarded
+from drake_exo.config_io import COMMAND_LINE, ConfigError
 
 FAULTS = "human_force.sensor.faults."
 #: The draw spec: (FIELD, low, high), FIELD ~ U[low, high] per run.
@@ -51,12 +53,30 @@ DRAWS = (
 )
 
 
+#: The pushes start in [FIRST_ONSET, ONSET_FRACTION · duration] s (at most 2 s).
+FIRST_ONSET, ONSET_FRACTION = 0.2, 0.7
+#: The option of each field of CampaignSpec that this script sets from one.
+OPTIONS = {"runs": "--runs", "duration": "--duration", "seed": "--seed"}
+
+
 def stress_spec(runs: int, duration: float, seed: int) -> CampaignSpec:
-    """The stress campaign of the module docstring."""
+    """The stress campaign of the module docstring. Raises ConfigError naming --duration
+    for a horizon too short for its pushes."""
+    if duration < FIRST_ONSET / ONSET_FRACTION:
+        raise ConfigError(COMMAND_LINE, "--duration", f"the stress campaign's pushes start "
+                          f"in [{FIRST_ONSET:g} s, {ONSET_FRACTION:g} × duration]: needs >= "
+                          f"{FIRST_ONSET / ONSET_FRACTION:.3g} s, got {duration:g}")
     return CampaignSpec(scenario="subject1", runs=runs, duration=duration, seed=seed,
                         mass_scale_spread=0.3, disturbance_amplitude=(2.0, 1.0),
-                        pulse_count=2, pulse_onset=(0.2, min(2.0, 0.7 * duration)),
+                        pulse_count=2,
+                        pulse_onset=(FIRST_ONSET, min(2.0, ONSET_FRACTION * duration)),
                         pulse_force=(5.0, 15.0), initial_error_fraction=0.5, uniform=DRAWS)
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.partial")
+    tmp.write_text(text)
+    os.replace(tmp, path)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -69,6 +89,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="a running Dask scheduler (default: a local cluster)")
     parser.add_argument("--workers", type=int, default=None,
                         help="local cluster size (default: one worker per core)")
+    parser.add_argument("--connect-timeout", type=float, default=DEFAULT_CONNECT_TIMEOUT,
+                        metavar="SECONDS",
+                        help="how long --scheduler has to answer (default "
+                             f"{DEFAULT_CONNECT_TIMEOUT:g} s)")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace --out if it is an earlier drake-exo campaign folder")
     parser.add_argument("--resume", action="store_true")
@@ -76,20 +100,27 @@ def main(argv: list[str] | None = None) -> int:
                         help="keep only the records (remote workers without a shared OUT)")
     parser.add_argument("--no-figures", action="store_true")
     args = parser.parse_args(argv)
+    return run_guarded(lambda: _run(args), "stress_campaign")
+
+
+def _run(args) -> int:
     spec = stress_spec(args.runs, args.duration, args.seed)
+    try:
+        spec.validate()
+    except ConfigError as e:  # name the option that gave the value
+        raise ConfigError(COMMAND_LINE, OPTIONS.get(e.field, e.field), e.reason) from None
     start = time.perf_counter()
     try:
         summary = run_campaign(spec, args.out, scheduler=args.scheduler, workers=args.workers,
-                     overwrite=args.overwrite,
-                               resume=args.resume, keep_runs=not args.no_run_folders,
-                               figures=not args.no_figures)
-    except ConfigError as e:
-        print(f"stress_campaign: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"\nstress_campaign: interrupted; finished runs are in {args.out}/runs.jsonl: "
+                               overwrite=args.overwrite, resume=args.resume,
+                               keep_runs=not args.no_run_folders,
+                               figures=not args.no_figures,
+                               connect_timeout=args.connect_timeout)
+    except (KeyboardInterrupt, Terminated) as e:
+        what = "terminated (SIGTERM)" if isinstance(e, Terminated) else "interrupted"
+        print(f"\nstress_campaign: {what}; the finished runs are in {args.out}/runs.jsonl: "
               "rerun with --resume", file=sys.stderr)
-        return 130
+        return EXIT_TERMINATED if isinstance(e, Terminated) else EXIT_INTERRUPTED
     wall = time.perf_counter() - start
     records = json.loads((args.out / "campaign.json").read_text())["runs"]
     executor = summary["executor"]
@@ -101,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
         (args.out / "campaign.md").read_text().split("\n", 2)[2],
         "## Pass rates by fault level", "",
         breakdown_by_draw(records, DRAWS)])
-    (args.out / "stress.md").write_text(text)
+    _write_atomic(args.out / "stress.md", text)
     print(text)
     return 0
 

@@ -2,13 +2,15 @@
 option, no traceback, and that nothing outside a new results folder was written or deleted.
 
 Every case runs in-process through ``drake_exo.cli.main`` (or an analysis script's ``main``)
-inside a sandbox folder that is also the working directory; the sandbox's tree (paths, sizes,
-modification times) must be identical afterwards. Cases are refused before any simulation
-starts, so the table runs in seconds; the few runs that must start are 0.05 s long without
-figures. Interrupts (SIGINT, SIGTERM) need a real process: they run as subprocesses.
+inside a sandbox folder that is also the working directory; the sandbox's tree (paths, kinds,
+sizes, contents, link targets: ``bad_input_support.tree``) must be identical afterwards.
+Cases are refused before any simulation starts, so the table runs in seconds; the few runs
+that must start are 0.05 s long without figures. Interrupts (SIGINT, SIGTERM) need a real
+process: they run as subprocesses. This module holds ``simulate`` and the files a scenario
+names; ``test_bad_inputs_results.py`` verify, replay and diagram, and
+``test_bad_inputs_scripts.py`` the analysis scripts and campaigns.
 """
 
-import importlib.util
 import json
 import os
 import select
@@ -21,36 +23,20 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from bad_input_support import TINY, check_case, make_sandbox, tree
+from bad_input_support import copy_run as _copy_run
+from bad_input_support import link as _link
+from bad_input_support import write as _write
 
-import drake_exo.results.figures  # noqa: F401  (matplotlib's caches are set up before HOME moves)
-from drake_exo.blocks.human_force import load_force_record
+from drake_exo.blocks.human_force import MAX_CSV_BYTES, MAX_PULSES, load_force_record
 from drake_exo.cli import main
-from drake_exo.config_io import ConfigError
+from drake_exo.config_io import MAX_CONFIG_BYTES, ConfigError
 from drake_exo.resources import MODELS_DIR
 from drake_exo.results.folder import MARKER, STAGING_MARKER
 from drake_exo.results.writer import ResultsWriter
-from drake_exo.scenario import Scenario
+from drake_exo.scenario import MAX_DESCRIPTION, Scenario
 
-REPO = Path(__file__).resolve().parents[1]
-TINY = ["--duration", "0.05", "--no-figures", "--quiet"]
-
-
-def _tree(root: Path) -> dict:
-    """Every path under root with its size and modification time."""
-    out = {}
-    for path in sorted(root.rglob("*")):
-        st = path.lstat()
-        out[str(path.relative_to(root))] = (path.is_dir(), st.st_size,
-                                            None if path.is_dir() else st.st_mtime_ns)
-    return out
-
-
-def _analysis(name: str):
-    spec = importlib.util.spec_from_file_location(f"analysis_{name}",
-                                                  REPO / "analysis" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.main
+_tree = tree
 
 
 @pytest.fixture(scope="module")
@@ -63,28 +49,7 @@ def tiny_run(short_results) -> Path:
 @pytest.fixture
 def sandbox(tmp_path, monkeypatch):
     """The working directory, with files of a user that must survive every case."""
-    box = tmp_path / "box"
-    (box / "mine").mkdir(parents=True)
-    (box / "mine" / "thesis.tex").write_text("precious\n")
-    (box / "notes.txt").write_text("precious\n")
-    (box / "home").mkdir()
-    (box / "home" / ".bashrc").write_text("precious\n")
-    monkeypatch.setenv("HOME", str(box / "home"))  # `--out ~` must not reach the real one
-    monkeypatch.chdir(box)
-    return box
-
-
-def _write(box: Path, name: str, data) -> str:
-    path = box / name
-    path.write_bytes(data if isinstance(data, bytes) else data.encode())
-    return str(path)
-
-
-def _copy_run(src: Path, dst: Path) -> Path:
-    import shutil
-
-    shutil.copytree(src, dst, ignore=shutil.ignore_patterns("verification"))
-    return dst
+    return make_sandbox(tmp_path, monkeypatch)
 
 
 SCENARIO = (MODELS_DIR / "scenarios" / "subject1.yaml").read_text()
@@ -341,29 +306,142 @@ def _remove(folder: Path, name: str) -> Path:
     return folder
 
 
+def _fifo(box: Path, name: str) -> str:
+    os.mkfifo(box / name)
+    return str(box / name)
+
+
+def _sparse(box: Path, name: str, size: int) -> str:
+    """A file of ``size`` bytes that takes no disk space (a hole)."""
+    with open(box / name, "wb") as f:
+        f.truncate(size)
+    return str(box / name)
+
+
+def _marked(box: Path, name: str, kind: str) -> str:
+    """A folder of ours of ``kind`` (its marker and one file)."""
+    folder = box / name
+    folder.mkdir()
+    (folder / MARKER).write_text(json.dumps(dict(written_by="drake_exo", kind=kind,
+                                                 version="0")))
+    (folder / "data.json").write_text("{}\n")
+    return str(folder)
+
+
+def _alias_bomb(levels: int = 9, width: int = 9) -> str:
+    """A 0.5 kB YAML file whose aliases stand for width**levels values."""
+    lines = ["a0: &a0 [1.0]"]
+    lines += [f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * width)}]" for i in range(1, levels + 1)]
+    return "\n".join(lines) + "\n"
+
+
+def _pulses(n: int) -> str:
+    pulse = "{onset: 1.0, duration: 0.5, amplitude: [1.0, 0.0]}"
+    return f"human_force:\n  kind: pulses\n  pulses: [{', '.join([pulse] * n)}]\n"
+
+
+def _csv(kind: str, path: str) -> list[str]:
+    return ["simulate", "--set", f"human_force.kind={kind}", "--set",
+            f"human_force.csv_file={path}", "--out", "n"]
+
+
+#: Round two: what a scenario, a file it names and ``simulate --out`` can be besides a
+#: regular file or folder, the bounds on size and count, and the output policy by kind.
+SIMULATE_CASES = [
+    # input files that are not regular files (misleading "no such file" before)
+    ("scenario-is-a-folder", lambda b, r: ["simulate", "mine", "--out", "n"], 2,
+     ["mine", "is a folder"]),
+    ("scenario-is-a-fifo", lambda b, r: ["simulate", _fifo(b, "s.yaml"), "--out", "n"], 2,
+     ["s.yaml", "is a FIFO"]),
+    ("scenario-dev-null", lambda b, r: ["simulate", "/dev/null", "--out", "n"], 2,
+     ["/dev/null", "character device"]),
+    ("scenario-link-to-dev-zero", lambda b, r: ["simulate", _link(b, "s.yaml", "/dev/zero"),
+                                                "--out", "n"], 2,
+     ["s.yaml", "not a regular file"]),
+    ("scenario-broken-link", lambda b, r: ["simulate", _link(b, "s.yaml", b / "gone.yaml"),
+                                           "--out", "n"], 2,
+     ["s.yaml", "no such scenario file", "symbolic link"]),
+    ("csv-is-a-folder", lambda b, r: _csv("csv", str(b / "mine")), 2,
+     ["human_force.csv_file", "is a folder"]),
+    ("csv-is-a-fifo", lambda b, r: _csv("csv", _fifo(b, "f.csv")), 2,
+     ["human_force.csv_file", "is a FIFO"]),
+    ("csv-dev-null", lambda b, r: _csv("csv", "/dev/null"), 2,
+     ["human_force.csv_file", "character device"]),
+    ("csv-too-big", lambda b, r: _csv("csv", _sparse(b, "f.csv", MAX_CSV_BYTES + 1)), 2,
+     ["human_force.csv_file", f"at most {MAX_CSV_BYTES:,} bytes"]),
+    ("subjects-file-is-a-folder", lambda b, r: ["simulate", "--set",
+                                                f"subject.subjects_file={b / 'mine'}",
+                                                "--out", "n"], 2,
+     ["subject.subjects_file", "is a folder"]),
+    ("model-dev-null", lambda b, r: ["simulate", "--set", "subject.model=/dev/null", "--out",
+                                     "n"], 2, ["subject.model", "character device"]),
+    # bounds on size and count (hangs before)
+    ("scenario-too-big", lambda b, r: ["simulate", _sparse(b, "s.yaml", MAX_CONFIG_BYTES + 1),
+                                       "--out", "n"], 2,
+     ["s.yaml", f"at most {MAX_CONFIG_BYTES:,} bytes"]),
+    ("scenario-alias-bomb", lambda b, r: ["simulate", _write(b, "s.yaml", _alias_bomb()),
+                                          "--out", "n"], 2, ["s.yaml", "aliases"]),
+    ("scenario-merge-key-alias", lambda b, r: ["simulate", _write(
+        b, "s.yaml", "base: &b {k_d: 0.3}\ncontroller:\n  <<: *b\n"), "--out", "n"], 2,
+     ["s.yaml", "line 3", "aliases"]),
+    ("subjects-alias", lambda b, r: ["simulate", "--set", "subject.subjects_file=" + _write(
+        b, "subj.yaml", "subject1: &s {body_mass: 60}\nsubject2: *s\n"), "--out", "n"], 2,
+     ["subj.yaml", "aliases"]),
+    ("too-many-pulses", lambda b, r: ["simulate", _write(b, "s.yaml", _pulses(MAX_PULSES + 1)),
+                                      "--out", "n"], 2,
+     ["human_force.pulses", f"at most {MAX_PULSES:,}"]),
+    ("description-too-long-set", lambda b, r: ["simulate", "--set", "description=" + "x" * (
+        MAX_DESCRIPTION + 1), "--out", "n"], 2,
+     ["'description'", f"at most {MAX_DESCRIPTION:,}", "--set description=xxx"]),
+    ("description-too-long-file", lambda b, r: ["simulate", _write(
+        b, "s.yaml", f"description: {'y' * 50_000}\n"), "--out", "n"], 2,
+     ["s.yaml", "'description'", "50,000 characters"]),
+    # --out: links, users, special files (exit 1 "the run failed" or data loss before)
+    ("out-symlink-loop", lambda b, r: ["simulate", *TINY, "--out", _link(b, "loop", b / "loop")],
+     2, ["--out", "symbolic links cannot be resolved"]),
+    ("out-unknown-user", lambda b, r: ["simulate", *TINY, "--out", "~nosuchuser_drake_exo/run"],
+     2, ["--out", "cannot expand '~'"]),
+    ("out-broken-link", lambda b, r: ["simulate", *TINY, "--out", _link(b, "run", b / "gone")],
+     2, ["--out", "does not exist"]),
+    ("out-link-to-foreign", lambda b, r: ["simulate", *TINY, "--overwrite", "--out",
+                                          _link(b, "run", b / "mine")], 2,
+     ["--out", "no .drake_exo marker"]),
+    ("out-link-to-a-report", lambda b, r: ["simulate", *TINY, "--overwrite", "--out",
+                                           _link(b, "run", _marked(b, "report",
+                                                                   "verification"))], 2,
+     ["--out", "earlier verification output", "not a results one"]),
+    ("out-report-inside-results", lambda b, r: ["simulate", *TINY, "--overwrite", "--out",
+                                                _marked(Path(_copy_run(r, b / "old")),
+                                                        "verification", "verification")], 2,
+     ["--out", "old/verification", "not a results one"]),
+    ("out-campaign-with-overwrite", lambda b, r: ["simulate", *TINY, "--overwrite", "--out",
+                                                  _marked(b, "mc", "campaign")], 2,
+     ["--out", "earlier campaign output", "left untouched"]),
+    ("out-unknown-kind-with-overwrite", lambda b, r: ["simulate", *TINY, "--overwrite",
+                                                      "--out", _marked(b, "x", "")], 2,
+     ["--out", "earlier unknown output"]),
+    ("out-dev-null", lambda b, r: ["simulate", *TINY, "--out", "/dev/null"], 2,
+     ["--out", "/dev/null", "not a folder"]),
+    ("out-fifo", lambda b, r: ["simulate", *TINY, "--out", _fifo(b, "pipe")], 2,
+     ["--out", "pipe", "not a folder"]),
+    ("out-under-a-file", lambda b, r: ["simulate", *TINY, "--out", "notes.txt/run"], 2,
+     ["--out", "notes.txt/run", "is a file, not a folder"]),
+    ("out-in-proc", lambda b, r: ["simulate", *TINY, "--out", "/proc/drake_exo_run"], 2,
+     ["--out", "/proc/drake_exo_run"]),
+]
+
+ALL_CASES = CASES + SIMULATE_CASES
+
+
 def test_the_table_is_large_enough():
-    assert len(CASES) >= 40
-    assert len({c[0] for c in CASES}) == len(CASES)
+    assert len(CASES) >= 40 and len(SIMULATE_CASES) >= 30
+    assert len({c[0] for c in ALL_CASES}) == len(ALL_CASES)
 
 
-@pytest.mark.parametrize(("setup", "code", "words"), [c[1:] for c in CASES],
-                         ids=[c[0] for c in CASES])
+@pytest.mark.parametrize(("setup", "code", "words"), [c[1:] for c in ALL_CASES],
+                         ids=[c[0] for c in ALL_CASES])
 def test_bad_input(setup, code, words, sandbox, tiny_run, capsys):
-    argv = setup(sandbox, tiny_run)
-    before = _tree(sandbox)
-    if isinstance(argv, tuple):
-        script, argv = argv
-        got = _analysis(script)(argv)
-    else:
-        got = main(argv)
-    err = capsys.readouterr().err
-    assert got == code, err
-    assert "Traceback" not in err, err
-    message = [line for line in err.splitlines() if "error" in line or "failed" in line]
-    assert message, err
-    for word in words:
-        assert word in err, (word, err)
-    assert _tree(sandbox) == before  # nothing written, replaced or deleted; no staging left
+    check_case(setup, code, words, sandbox, tiny_run, capsys)
 
 
 def _float_fields(schema, prefix: str = ""):
@@ -471,8 +549,10 @@ def test_claim_output_folder_for_resumable_campaigns(sandbox):
         claim_output_folder("mc", "campaign")
     assert claim_output_folder("mc", "campaign", resume=True) == out
     assert (out / "runs.jsonl").is_file()  # resumed as it was
-    with pytest.raises(ConfigError, match="cannot be resumed"):
-        claim_output_folder("mc", "stress_campaign", resume=True)
+    for overwrite in (False, True):  # another kind: neither resumed nor replaced
+        with pytest.raises(ConfigError, match="neither resumed nor replaced"):
+            claim_output_folder("mc", "stress_campaign", resume=True, overwrite=overwrite)
+    assert (out / "runs.jsonl").is_file()
     claim_output_folder("mc", "campaign", overwrite=True)
     assert [p.name for p in out.iterdir()] == [MARKER]
     assert (sandbox / "mine" / "thesis.tex").is_file() and (sandbox / "notes.txt").is_file()

@@ -119,9 +119,21 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _wait_until(done, procs, what: str, poll: float = 0.05) -> None:
+    """Waits for the event ``done()`` as long as every process of ``procs`` runs: no clock
+    limit (a loaded machine is slow, not wrong); a process that ends first fails the test."""
+    while not done():
+        for p in procs:
+            if p.poll() is not None:
+                out = p.communicate()[1] if p.stderr else ""
+                pytest.fail(f"{what}: {p.args[:3]} ended with {p.returncode} first: {out}")
+        time.sleep(poll)
+
+
 @pytest.fixture
 def dask_cluster():
-    """A real ``dask scheduler`` and two ``dask worker`` processes on 127.0.0.1."""
+    """A real ``dask scheduler`` and two ``dask worker`` processes on 127.0.0.1, waited for
+    as long as they run (no clock limit: they start slowly on a loaded machine)."""
     from dask.distributed import Client
 
     port = _free_port()
@@ -134,8 +146,19 @@ def dask_cluster():
             procs.append(subprocess.Popen(
                 [DASK, "worker", address, "--nthreads", "1", "--no-nanny", "--host", "127.0.0.1",
                  "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-        with Client(address, timeout="30s") as client:
-            client.wait_for_workers(2, timeout=45)
+
+        clients = []
+
+        def connected() -> bool:  # retried while the scheduler starts
+            try:
+                clients.append(Client(address, timeout="5s"))
+            except OSError:
+                return False
+            return True
+
+        _wait_until(connected, procs[:1], "the scheduler", poll=0.2)
+        with clients[0] as client:
+            _wait_until(lambda: len(client.nthreads()) >= 2, procs, "two workers", poll=0.2)
         yield address
     finally:
         # The workers (no nanny: no child processes) are killed outright, which is quick;
@@ -175,30 +198,35 @@ def test_scheduler_and_two_workers_match_the_local_run(dask_cluster, local_campa
 
 
 def test_sigint_then_resume_completes_without_repeating(base_scenario, tmp_path):
+    """Waits on events (records on disk, the processes' exit), never on the clock: on a
+    machine loaded tenfold each 0.3 s run takes tens of seconds. The one limit, on the
+    interrupted process's exit, is a multiple of the time its own first runs took."""
     out = tmp_path / "mc"
     command = [sys.executable, str(ROOT / "analysis" / "monte_carlo.py"), "--out", str(out),
                "--scenario", str(base_scenario), "--runs", "6", "--duration", "0.3",
                "--seed", "11", "--workers", "1", "--onset", "0.05", "0.15", "--no-figures"]
     # SIGINT as a terminal gives it (a CI runner's background job inherits it ignored).
+    start = time.monotonic()
     first = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                              text=True, preexec_fn=lambda: signal.signal(signal.SIGINT,
                                                                          signal.SIG_DFL))
     records = out / "runs.jsonl"
-    deadline = time.monotonic() + 90
-    while time.monotonic() < deadline and first.poll() is None:
-        if records.exists() and len(records.read_text().splitlines()) >= 2:
-            break
-        time.sleep(0.05)
-    assert first.poll() is None, first.communicate()
-    first.send_signal(signal.SIGINT)
-    _, err = first.communicate(timeout=60)
+    try:
+        _wait_until(lambda: records.exists() and len(records.read_text().splitlines()) >= 2,
+                    [first], "two finished runs")
+        measured = time.monotonic() - start  # this machine, now: start-up and two runs
+        first.send_signal(signal.SIGINT)
+        _, err = first.communicate(timeout=max(60.0, 10 * measured))
+    finally:
+        if first.poll() is None:
+            first.kill()
+            first.wait()
     assert first.returncode == 130, err
     assert "--resume" in err
     assert not (out / "campaign.md").exists()  # no summary that looks finished
     before = records.read_text().splitlines()
     assert 2 <= len(before) < 6
-    second = subprocess.run([*command, "--resume"], capture_output=True, text=True,
-                            timeout=120)
+    second = subprocess.run([*command, "--resume"], capture_output=True, text=True)
     assert second.returncode == 0, second.stderr
     assert f"6 runs, {len(before)} already done, submitting {6 - len(before)}" in second.stderr
     after = records.read_text().splitlines()
@@ -208,22 +236,42 @@ def test_sigint_then_resume_completes_without_repeating(base_scenario, tmp_path)
     assert json.loads((out / "campaign.json").read_text())["summary"]["runs"] == 6
 
 
+def _record(key: str, index: int) -> dict:
+    return dict(key=key, index=index, overrides=[], status="ok", claims={}, message="",
+                wall_time_s=0.5)
+
+
 def test_a_record_cut_short_is_dropped_before_appending(tmp_path):
     from drake_exo.campaign.runner import RecordStream
 
     path = tmp_path / "runs.jsonl"
-    path.write_text('{"key": "a", "index": 0}\n{"key": "b", "ind')  # crash mid-write
+    path.write_text(json.dumps(_record("a", 0)) + '\n{"key": "b", "ind')  # crash mid-write
     assert set(load_records(path)) == {"a"}
     stream = RecordStream(path)
-    stream.append({"key": "c", "index": 2})
+    stream.append(_record("c", 2))
     stream.close()
     assert set(load_records(path)) == {"a", "c"}
     assert path.read_text().count("\n") == 2
 
 
+@pytest.mark.parametrize(("line", "reason"), [
+    ('["not", "a", "record"]', "expected a JSON object"),
+    ('{"key": "a", "index": 0}', "'status' missing"),
+    (json.dumps(dict(_record("a", 0), status="great")), "unknown status 'great'"),
+    (json.dumps(dict(_record("a", 0), claims={"x": 1})), "claim 'x' has no status"),
+])
+def test_a_malformed_record_names_the_file_and_line(tmp_path, line, reason):
+    path = tmp_path / "runs.jsonl"
+    path.write_text(json.dumps(_record("z", 5)) + "\n" + line + "\n" + json.dumps(
+        _record("y", 6)) + "\n")
+    with pytest.raises(ConfigError, match="line 2") as e:
+        load_records(path)
+    assert reason in str(e.value) and str(path) in str(e.value)
+
+
 def test_a_bad_draw_field_fails_before_anything_is_written(tmp_path):
     spec = CampaignSpec(runs=2, uniform=(("encoders.quantisation", 0.0, 1e-3),))
-    with pytest.raises(ConfigError, match=r"encoders\.quantisation"):
+    with pytest.raises(ConfigError, match=r"--draw encoders\.quantisation=0,0\.001"):
         run_campaign(spec, tmp_path / "mc", workers=1, progress=False)
     assert not (tmp_path / "mc").exists()
 

@@ -12,6 +12,12 @@ per core (the runs are Python-bound: threads would share one GIL). Workers rebui
 from its overrides (``campaign.worker.run_one``). ``resume=True`` reads runs.jsonl and
 submits only the runs whose key (``campaign.spec.run_key``: a hash of the overrides) has no
 record yet.
+
+Everything that can be refused is refused before OUT is created: the spec and its draws,
+the scheduler's address (``tcp://HOST:PORT``), the number of workers, OUT itself
+(``results.folder.check_claim``), then the connection to the scheduler, which must answer
+within ``connect_timeout`` seconds. Only then is OUT created and marked, so a campaign that
+cannot start leaves nothing behind.
 """
 
 import dataclasses
@@ -22,25 +28,55 @@ import sys
 import time
 from pathlib import Path
 
-from drake_exo.campaign.report import markdown, plot_margins, summarize_runs, write_csv
+from drake_exo.campaign.report import STATUSES, markdown, plot_margins, summarize_runs, write_csv
+from drake_exo.campaign.scheduler import (
+    DEFAULT_CONNECT_TIMEOUT,
+    check_connect_timeout,
+    check_scheduler_address,
+    check_workers,
+    probe_scheduler,
+    unreachable,
+)
 from drake_exo.campaign.spec import CampaignSpec, make_tasks
 from drake_exo.campaign.worker import run_one
-from drake_exo.config_io import ConfigError
-from drake_exo.results.folder import claim_output_folder
+from drake_exo.config_io import ConfigError, check_input_file
+from drake_exo.results.folder import check_claim, claim_output_folder
 
 __all__ = ["RECORDS", "CampaignProgress", "RecordStream", "load_records", "run_campaign"]
 
 #: The streamed records' file name inside OUT.
 RECORDS = "runs.jsonl"
+def _check_record(record, path: Path, line: int) -> dict:
+    """A record as ``run_one`` writes it, or ConfigError naming the file and line."""
+    def bad(reason: str) -> ConfigError:
+        return ConfigError(str(path), f"line {line}", f"not a run record: {reason}")
+
+    if not isinstance(record, dict):
+        raise bad("expected a JSON object")
+    for name, kinds in (("key", str), ("index", int), ("status", str), ("claims", dict),
+                        ("overrides", list), ("message", str), ("wall_time_s", (int, float))):
+        if not isinstance(record.get(name), kinds) or isinstance(record.get(name), bool):
+            raise bad(f"'{name}' missing or of the wrong type")
+    if record["status"] not in STATUSES:
+        raise bad(f"unknown status {record['status']!r}")
+    for cid, claim in record["claims"].items():
+        if not (isinstance(claim, dict) and isinstance(claim.get("status"), str)
+                and "margin" in claim):
+            raise bad(f"claim {cid!r} has no status and margin")
+    return record
 
 
 def load_records(path: Path) -> dict[str, dict]:
     """Records of runs.jsonl by key (a later record of a key wins). A last line cut short by
     a crash is ignored; any other unreadable line is an error naming the file and line."""
     records: dict[str, dict] = {}
-    if not path.exists():
+    if not os.path.lexists(path):
         return records
-    lines = path.read_text().splitlines()
+    check_input_file(path)
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as e:
+        raise ConfigError(str(path), "<file>", f"cannot read the records: {e}") from None
     for i, line in enumerate(lines):
         if not line.strip():
             continue
@@ -50,6 +86,7 @@ def load_records(path: Path) -> dict[str, dict]:
             if i == len(lines) - 1:
                 break  # the write in flight when the campaign stopped
             raise ConfigError(str(path), f"line {i + 1}", f"not a JSON record: {e}") from None
+        record = _check_record(record, path, i + 1)
         records[record["key"]] = record
     return records
 
@@ -119,11 +156,20 @@ def _clock(seconds: float) -> str:
     return f"{h}:{m:02d}:{s:02d}" if h else f"{m}:{s:02d}"
 
 
-def _client(scheduler: str | None, workers: int | None):
+def _client(scheduler: str | None, workers: int | None, connect_timeout: float):
+    """A Dask client of the scheduler at ``scheduler`` (ConfigError naming --scheduler if it
+    does not answer within ``connect_timeout`` s), or of a new local cluster."""
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
-        return Client(scheduler, timeout="30s"), None
+        try:
+            return Client(scheduler, timeout=f"{connect_timeout}s"), None
+        except (OSError, TimeoutError) as e:  # it went away, or it does not answer as one
+            reason = (str(e).splitlines() or [type(e).__name__])[0]
+            raise unreachable(scheduler, connect_timeout, reason) from None
+        except Exception as e:  # what answered there speaks another protocol
+            raise unreachable(scheduler, connect_timeout, f"what answered is not a Dask "
+                              f"scheduler: {type(e).__name__}") from None
     cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
                            processes=True, dashboard_address=None,
                            silence_logs=logging.ERROR)
@@ -138,26 +184,31 @@ def _write_atomic(path: Path, text: str) -> None:
 
 def run_campaign(spec: CampaignSpec, out: Path, *, scheduler: str | None = None,
                  workers: int | None = None, resume: bool = False, keep_runs: bool = True,
-                 figures: bool = True, progress: bool = True, overwrite: bool = False) -> dict:
+                 figures: bool = True, progress: bool = True, overwrite: bool = False,
+                 connect_timeout: float = DEFAULT_CONNECT_TIMEOUT) -> dict:
     """Runs the campaign into OUT (module docstring) and returns the summary.
 
-    ``scheduler``: a Dask scheduler address (``tcp://host:8786``); None starts a local
-    cluster of ``workers`` processes (default: one per core). Raises ConfigError if OUT
-    already holds records and ``resume`` is false; KeyboardInterrupt propagates after the
-    finished runs are on disk (the summary is then not written).
+    ``scheduler``: a Dask scheduler address (``tcp://host:8786``), which must answer within
+    ``connect_timeout`` s; None starts a local cluster of ``workers`` processes (default: one
+    per core). Raises ConfigError, before OUT is created, for a bad spec, address, worker
+    count or OUT, or an unreachable scheduler; and if OUT already holds records and
+    ``resume`` is false. KeyboardInterrupt propagates after the finished runs are on disk
+    (the summary is then not written).
     """
     wall_start = time.perf_counter()
     spec.validate()
-    out = Path(out)
-    tasks = make_tasks(spec, out / "runs" if keep_runs else None)  # validates the draws
-    # Refuses '', '.', files and foreign folders; an earlier campaign needs resume/overwrite.
-    out = claim_output_folder(out, "campaign", overwrite=overwrite, resume=resume)
-    records_path = out / RECORDS
-    done = load_records(records_path)
-    if done and not resume:
-        raise ConfigError(str(records_path), "<file>",
-                          f"holds {len(done)} finished runs: pass --resume to continue "
-                          "that campaign, or choose another --out")
+    if scheduler is not None:
+        scheduler = check_scheduler_address(scheduler)
+    check_workers(workers)
+    check_connect_timeout(connect_timeout)
+    if scheduler is not None:
+        probe_scheduler(scheduler, connect_timeout)
+    # Refuses '', '.', files, foreign folders and other kinds; an earlier campaign needs
+    # resume or overwrite. Nothing is created yet.
+    target = check_claim(out, "campaign", overwrite=overwrite, resume=resume)
+    tasks = make_tasks(spec, target / "runs" if keep_runs else None)  # validates the draws
+    records_path = target / RECORDS
+    done = load_records(records_path) if resume else {}
     keys = {t["key"] for t in tasks}
     stale = set(done) - keys
     if stale:
@@ -165,12 +216,20 @@ def run_campaign(spec: CampaignSpec, out: Path, *, scheduler: str | None = None,
               "(other seed or ranges) and are left out of its summary", file=sys.stderr)
     done = {k: r for k, r in done.items() if k in keys}
     todo = [t for t in tasks if t["key"] not in done]
-    if progress or resume:
-        print(f"campaign: {len(tasks)} runs, {len(done)} already done, submitting "
-              f"{len(todo)}", file=sys.stderr, flush=True)
-    bar = CampaignProgress(len(tasks), len(done),
-                           sum(r["status"] != "ok" for r in done.values()), progress)
-    n_workers = _execute(todo, records_path, done, bar, scheduler, workers) if todo else 0
+    client, cluster = _client(scheduler, workers, connect_timeout) if todo else (None, None)
+    try:
+        out = claim_output_folder(target, "campaign", overwrite=overwrite, resume=resume)
+        if progress or resume:
+            print(f"campaign: {len(tasks)} runs, {len(done)} already done, submitting "
+                  f"{len(todo)}", file=sys.stderr, flush=True)
+        bar = CampaignProgress(len(tasks), len(done),
+                               sum(r["status"] != "ok" for r in done.values()), progress)
+        n_workers = _execute(todo, records_path, done, bar, client) if todo else 0
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
     records = sorted(done.values(), key=lambda r: r["index"])
     summary = summarize_runs(records)
     summary["spec"] = dataclasses.asdict(spec)
@@ -190,12 +249,11 @@ def run_campaign(spec: CampaignSpec, out: Path, *, scheduler: str | None = None,
 
 
 def _execute(todo: list[dict], records_path: Path, done: dict, bar: CampaignProgress,
-             scheduler: str | None, workers: int | None) -> int:
-    """Submits ``todo`` and streams each finished record to disk and into ``done``;
-    returns the number of workers the cluster had at the start."""
+             client) -> int:
+    """Submits ``todo`` to ``client`` and streams each finished record to disk and into
+    ``done``; returns the number of workers the cluster had at the start."""
     from dask.distributed import as_completed
 
-    client, cluster = _client(scheduler, workers)
     stream = RecordStream(records_path)
     futures = []
     try:
@@ -221,7 +279,4 @@ def _execute(todo: list[dict], records_path: Path, done: dict, bar: CampaignProg
         stream.close()
         for f in futures:
             f.cancel()
-        client.close()
-        if cluster is not None:
-            cluster.close()
     return n_workers

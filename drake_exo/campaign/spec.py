@@ -27,14 +27,35 @@ matches. ``campaign.runner.run_campaign`` executes the runs on Dask, each throug
 import dataclasses
 import hashlib
 import json
+import math
+import types
+import typing
 from pathlib import Path
 
 import numpy as np
 
-from drake_exo.config_io import ConfigError, check_finite, check_nonnegative, check_positive
-from drake_exo.scenario import MAX_DURATION, load_scenario, scenario_path
+from drake_exo.config_io import (
+    COMMAND_LINE,
+    ConfigError,
+    check_finite,
+    check_nonnegative,
+    check_positive,
+    fields_of,
+)
+from drake_exo.scenario import (
+    MAX_DURATION,
+    Override,
+    Scenario,
+    load_scenario,
+    option_override,
+    scenario_path,
+)
 
-__all__ = ["CampaignSpec", "draw_values", "make_tasks", "run_key", "sample_overrides"]
+__all__ = ["MAX_DRAWN_ENTRIES", "CampaignSpec", "check_draw", "draw_option", "draw_values",
+           "make_tasks", "run_key", "sample_overrides"]
+
+#: Most values ``FIELD[n]`` of the draw spec draws per run.
+MAX_DRAWN_ENTRIES = 16
 
 
 @dataclasses.dataclass
@@ -64,7 +85,8 @@ class CampaignSpec:
     extra_overrides: tuple[str, ...] = ("reshaping.past_end_policy=run_past",)
 
     def validate(self, source: str = "campaign") -> None:
-        """Raises ConfigError naming the field of a value no campaign can mean."""
+        """Raises ConfigError naming the field of a value no campaign can mean (the draw
+        spec: ``check_draw``, naming ``--draw``)."""
         for name, top in (("runs", 100_000), ("pulse_count", 100)):
             value = getattr(self, name)
             if isinstance(value, bool) or not 1 <= value <= top:
@@ -89,6 +111,65 @@ class CampaignSpec:
             if len(value) != 2 or not 0 <= value[0] <= value[1]:
                 raise ConfigError(source, name, f"needs [low, high] with 0 <= low <= high, "
                                   f"got {list(value)}")
+        for field, low, high in self.uniform:
+            check_draw(field, low, high)
+
+
+def draw_option(field: str, low: float, high: float) -> str:
+    """The ``--draw`` option that stands for one entry of the draw spec."""
+    return f"--draw {field}={low:g},{high:g}"
+
+
+def _unwrap(kind):
+    """``float | None`` -> float; other types as they are."""
+    options = [a for a in typing.get_args(kind) if a is not type(None)]
+    if typing.get_origin(kind) in (typing.Union, types.UnionType) and len(options) == 1:
+        return options[0]
+    return kind
+
+
+def _field_type(path: str):
+    """The type of the dotted scenario field ``path``, or None if there is no such field."""
+    kind = Scenario
+    for part in path.split("."):
+        fields = fields_of(kind)
+        if fields is None or part not in fields:
+            return None
+        kind = _unwrap(fields[part])
+    return kind
+
+
+def check_draw(field: str, low: float, high: float) -> None:
+    """One entry of the draw spec: ``FIELD`` a real-valued scalar field of the scenario (or
+    ``FIELD[n]`` a list of reals, n in [1, MAX_DRAWN_ENTRIES]) and LOW <= HIGH, both
+    finite. Raises ConfigError naming the ``--draw`` option (``draw_option``)."""
+    option = draw_option(field, low, high)
+    for name, value in (("LOW", low), ("HIGH", high)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(
+                value):
+            raise ConfigError(COMMAND_LINE, option, f"{name} must be a finite number, got "
+                              f"{value!r}")
+    if not low <= high:
+        raise ConfigError(COMMAND_LINE, option, f"needs LOW <= HIGH, got {low:g} > {high:g}")
+    name, bracket, count = field.partition("[")
+    if bracket:
+        if not (count.endswith("]") and count[:-1].isdigit()
+                and 1 <= int(count[:-1]) <= MAX_DRAWN_ENTRIES):
+            raise ConfigError(COMMAND_LINE, option, f"FIELD[n] needs n in [1, "
+                              f"{MAX_DRAWN_ENTRIES}], got {field!r}")
+    kind = _field_type(name)
+    if kind is None:
+        raise ConfigError(COMMAND_LINE, option, f"'{name}' is not a field of the scenario")
+    if bracket:
+        if not (typing.get_origin(kind) in (list, tuple)
+                and typing.get_args(kind)[:1] == (float,)):
+            raise ConfigError(COMMAND_LINE, option, f"'{name}' is not a list of numbers; "
+                              "draw a scalar field as FIELD=LOW,HIGH")
+    elif kind is not float:
+        what = ("a list: draw it as FIELD[n]=LOW,HIGH" if typing.get_origin(kind) in
+                (list, tuple) else "an integer field (draws are real numbers)" if kind is int
+                else "not a numeric scalar field")
+        raise ConfigError(COMMAND_LINE, option, f"'{name}' is {what}")
 
 
 def _pair(v) -> str:
@@ -145,12 +226,44 @@ def run_key(scenario_text: str, duration: float, overrides: list[str]) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
+def _blamed(spec: CampaignSpec, overrides: list[str]) -> list[Override]:
+    """One run's overrides, each naming the option that gave it: ``--draw`` for the draw
+    spec's fields, ``--set`` for the extra overrides, the campaign's own draws otherwise."""
+    draws = {field.partition("[")[0]: draw_option(field, low, high)
+             for field, low, high in spec.uniform}
+    extras = set(spec.extra_overrides)
+    out = []
+    for text in overrides:
+        field, _, value = text.partition("=")
+        option = (f"--set {text}" if text in extras else draws.get(field)
+                  or f"the campaign's draw {text}")
+        out.append(Override(field, value, option))
+    return out
+
+
+def _extreme(spec: CampaignSpec, overrides: list[str], end: int) -> list[str]:
+    """``overrides`` with every field of the draw spec at its LOW (``end`` 0) or HIGH (1)."""
+    at = {}
+    for field, *bounds in spec.uniform:
+        name, _, count = field.partition("[")
+        value = f"{bounds[end]:.6g}"
+        at[name] = f"[{', '.join([value] * int(count.rstrip(']')))}]" if count else value
+    extras = set(spec.extra_overrides)
+    return [f"{name}={at[name]}" if (name := text.partition("=")[0]) in at
+            and text not in extras else text for text in overrides]
+
+
 def make_tasks(spec: CampaignSpec, out: Path | None) -> list[dict]:
     """The campaign's runs, in index order: index, key, scenario path and text, overrides,
-    duration and results folder (None: the worker verifies in a temporary folder)."""
+    duration and results folder (None: the worker verifies in a temporary folder).
+
+    The first run's overrides with every drawn field at its LOW and at its HIGH, then as drawn,
+    are applied to the scenario once here, so a bad field or value fails before any run,
+    naming the option (``--draw``, ``--set``, ``--duration``) that gave it."""
     path = scenario_path(spec.scenario).resolve()
     base = load_scenario(path)
-    text = path.read_text()
+    text = path.read_text(encoding="utf-8")  # as the workers compare it (load_scenario
+    # has checked it is a UTF-8 text file of bounded size)
     rng = np.random.default_rng(spec.seed)
     tasks = []
     for i in range(spec.runs):
@@ -159,6 +272,10 @@ def make_tasks(spec: CampaignSpec, out: Path | None) -> list[dict]:
         tasks.append(dict(index=i, key=key, scenario=str(path), scenario_text=text,
                           duration=spec.duration, overrides=overrides,
                           out=None if out is None else str(Path(out) / f"run_{i:04d}")))
+    duration = option_override("duration", float(spec.duration),
+                               f"--duration {spec.duration:g}")
     if tasks:  # a bad --draw or --set field fails here, once, not in every worker
-        load_scenario(path, tasks[0]["overrides"])
+        first = tasks[0]["overrides"]
+        for overrides in (_extreme(spec, first, 0), _extreme(spec, first, 1), first):
+            load_scenario(path, [*_blamed(spec, overrides), duration])
     return tasks

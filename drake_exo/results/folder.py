@@ -78,6 +78,13 @@ def _refuse(option: str, reason: str) -> ConfigError:
     return ConfigError(COMMAND_LINE, option, reason)
 
 
+def _why(error: OSError) -> str:
+    """What an OSError of creating a folder or file means, in words."""
+    if isinstance(error, (FileExistsError, NotADirectoryError)):
+        return "a part of the path is a file, not a folder"
+    return error.strerror or str(error)
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
@@ -204,7 +211,7 @@ def claim_output_folder(out: str | Path, kind: str, *, overwrite: bool = False,
         path.mkdir(parents=True, exist_ok=True)
         _write_marker(path, kind)
     except OSError as e:
-        raise OSError(f"cannot write to {path} ({option}): {e.strerror or e}") from None
+        raise OSError(f"cannot write to {path} ({option}): {_why(e)}") from None
     return path
 
 
@@ -322,7 +329,7 @@ def write_output_file(out: str | Path, data: bytes | str, kind: str, *,
         if tmp is not None:
             Path(tmp).unlink(missing_ok=True)
         if isinstance(e, OSError):
-            raise OSError(f"cannot write {out} ({option}): {e.strerror or e}") from None
+            raise OSError(f"cannot write {out} ({option}): {_why(e)}") from None
         raise
     return path
 
@@ -388,7 +395,7 @@ class StagedFolder:
             (self.staging / STAGING_MARKER).write_text(
                 json.dumps(dict(host=host, pid=os.getpid())), encoding="utf-8")
         except OSError as e:
-            raise OSError(f"cannot write to {self.out} ({option}): {e.strerror or e}"
+            raise OSError(f"cannot write results to {self.out} ({option}): {_why(e)}"
                           ) from None
         self._done = False
 
@@ -415,7 +422,7 @@ class StagedFolder:
             self.abort()
             if isinstance(e, OSError):
                 raise OSError(f"cannot move the output into place at {self.out} "
-                              f"({self.option}): {e.strerror or e}") from None
+                              f"({self.option}): {_why(e)}") from None
             raise
         self._done = True
         return self.out

@@ -125,7 +125,7 @@ def _load_signals(path: Path) -> dict[str, np.ndarray]:
         times = signals[_grid(name)]
         if a.ndim not in (1, 2) or a.shape[0] != len(times):
             raise ConfigError(source, name, f"expected one row per sample of "
-                              f"'{_grid(name)}' ({len(times)}), got shape {a.shape}")
+                              f"'{_grid(name)}' ({len(times)} samples), got shape {a.shape}")
         _check_values(source, name, a, times)
     widths["adaptive_state"] = signals["adaptive_state"].shape[-1]
     for name, width in (*_SIGNAL_COLUMNS.items(), *_OPTIONAL_COLUMNS.items()):

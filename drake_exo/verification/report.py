@@ -35,12 +35,16 @@ def run_verification(results: Path, out: Path | None = None, plots: bool = True,
     default = out is None
     out = results / "verification" if default else out
     scenario, signals, summary = load_results(results, with_summary=True)
-    # Links resolved; only an earlier report is replaced (a results folder or a campaign
-    # that RESULTS/verification or --out points to is refused, untouched).
-    target = check_output_folder(out, overwrite or default, kind="verification")
-    if target == results.resolve() or target in results.resolve().parents:
+    try:
+        target = Path(out).expanduser().resolve()
+    except (RuntimeError, OSError):  # a loop of links, ~nosuchuser: worded below
+        target = None
+    if target == results.resolve():  # a folder above it: the rules below refuse it
         raise ConfigError(COMMAND_LINE, "--out", f"{out} would replace the results folder "
                           f"{results} being verified; name a new folder")
+    # Links resolved; only an earlier report is replaced (a results folder or a campaign
+    # that RESULTS/verification or --out points to is refused, untouched).
+    check_output_folder(out, overwrite or default, kind="verification")
     folder = StagedFolder(out, "verification", overwrite=overwrite or default)
     try:
         v = verify(scenario, signals)
