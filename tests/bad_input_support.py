@@ -98,7 +98,10 @@ def run_entry(argv) -> int:
     """Runs ``drake-exo argv`` or ``(script, argv)`` in-process; returns the exit code."""
     if isinstance(argv, tuple):
         script, args = argv
-        return analysis(script)(args)
+        try:
+            return analysis(script)(args)
+        except SystemExit as e:  # argparse's usage errors, as the shell would see them
+            return e.code if isinstance(e.code, int) else 2
     return main(argv)
 
 

@@ -13,11 +13,11 @@ names; ``test_bad_inputs_results.py`` verify, replay and diagram, and
 
 import json
 import os
-import select
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -608,29 +608,32 @@ def _interactive_sigint() -> None:
 
 def _interrupt(tmp_path: Path, signum: int) -> tuple[int, str, str]:
     """Starts a 5 s run, sends ``signum`` once it reports progress; returns the exit code,
-    all of stderr and what it printed after the signal."""
+    all of stderr and what it printed after the signal. It waits on the run's own output,
+    not on the clock (a loaded machine is slow, not wrong); the one limit, on the exit after
+    the signal, is a multiple of the time the run took to report progress."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")
+    start = time.monotonic()
     proc = subprocess.Popen(
         [sys.executable, "-m", "drake_exo", "simulate", "--duration", "5", "--no-figures",
          "--out", "run"], cwd=tmp_path, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
         text=True, env=env, preexec_fn=_interactive_sigint)
     lines = []
-    deadline = time.monotonic() + 120.0
     try:
-        # The progress lines start with "[ 10%]" once the simulation runs.
-        while not any(line.startswith("[") for line in lines):
-            ready, _, _ = select.select([proc.stderr], [], [], 1.0)
-            if ready:
-                line = proc.stderr.readline()
-                if not line:
-                    break  # the process ended
-                lines.append(line)
-            assert time.monotonic() < deadline, "no progress line: " + "".join(lines)
+        # The progress lines start with "[ 10%]" once the simulation runs; EOF: it ended.
+        for line in proc.stderr:
+            lines.append(line)
+            if line.startswith("["):
+                break
         assert any(line.startswith("[") for line in lines), "".join(lines)
         assert list(tmp_path.glob(".run.partial-*")), "the run should be staging its results"
-        proc.send_signal(signum)
-        rest = proc.stderr.read()
-        return proc.wait(timeout=60), "".join(lines) + rest, rest
+        watchdog = threading.Timer(max(60.0, 10 * (time.monotonic() - start)), proc.kill)
+        watchdog.start()
+        try:
+            proc.send_signal(signum)
+            rest = proc.stderr.read()
+            return proc.wait(), "".join(lines) + rest, rest
+        finally:
+            watchdog.cancel()
     finally:
         if proc.poll() is None:
             proc.kill()
