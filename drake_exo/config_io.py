@@ -126,8 +126,8 @@ def check_input_file(path: str | Path, source: str | None = None, field: str = "
     if not stat.S_ISREG(info.st_mode):
         raise ConfigError(source, field, f"{here}is not a regular file")
     if max_bytes is not None and info.st_size > max_bytes:
-        raise ConfigError(source, field, f"{here}is {info.st_size:,} bytes; a {what} holds at "
-                          f"most {max_bytes:,} bytes")
+        raise ConfigError(source, field, f"{here}is {info.st_size:,} bytes; at most "
+                          f"{max_bytes:,} bytes of a {what} are read")
     return info.st_size
 
 

@@ -14,10 +14,11 @@ submits only the runs whose key (``campaign.spec.run_key``: a hash of the overri
 record yet.
 
 Everything that can be refused is refused before OUT is created: the spec and its draws,
-the scheduler's address (``tcp://HOST:PORT``), the number of workers, OUT itself
-(``results.folder.check_claim``), then the connection to the scheduler, which must answer
-within ``connect_timeout`` seconds. Only then is OUT created and marked, so a campaign that
-cannot start leaves nothing behind.
+the scheduler's address (``tcp://HOST:PORT``) and a first TCP connection to it, the number
+of workers, OUT itself (``results.folder.check_claim``). Then OUT is created and marked, and
+the cluster started (the scheduler must answer within ``connect_timeout`` seconds); if that
+fails, the folder just created goes again, so a campaign that cannot start leaves nothing
+behind.
 """
 
 import dataclasses
@@ -40,7 +41,7 @@ from drake_exo.campaign.scheduler import (
 from drake_exo.campaign.spec import CampaignSpec, make_tasks
 from drake_exo.campaign.worker import run_one
 from drake_exo.config_io import ConfigError, check_input_file
-from drake_exo.results.folder import check_claim, claim_output_folder
+from drake_exo.results.folder import MARKER, check_claim, claim_output_folder, read_marker
 
 __all__ = ["RECORDS", "CampaignProgress", "RecordStream", "load_records", "run_campaign"]
 
@@ -176,6 +177,17 @@ def _client(scheduler: str | None, workers: int | None, connect_timeout: float):
     return Client(cluster), cluster
 
 
+def _unclaim(folder: Path) -> None:
+    """Removes a campaign folder that ``claim_output_folder`` has just created or emptied,
+    if it still holds nothing but the marker (the folder itself stays if it was there)."""
+    if {p.name for p in folder.iterdir()} <= {MARKER}:
+        (folder / MARKER).unlink(missing_ok=True)
+        try:
+            folder.rmdir()
+        except OSError:
+            pass
+
+
 def _write_atomic(path: Path, text: str) -> None:
     tmp = path.with_name(f".{path.name}.partial")
     tmp.write_text(text)
@@ -216,9 +228,17 @@ def run_campaign(spec: CampaignSpec, out: Path, *, scheduler: str | None = None,
               "(other seed or ranges) and are left out of its summary", file=sys.stderr)
     done = {k: r for k, r in done.items() if k in keys}
     todo = [t for t in tasks if t["key"] not in done]
-    client, cluster = _client(scheduler, workers, connect_timeout) if todo else (None, None)
+    fresh = not (resume and read_marker(target) is not None)
+    out = claim_output_folder(target, "campaign", overwrite=overwrite, resume=resume)
+    client = cluster = None
     try:
-        out = claim_output_folder(target, "campaign", overwrite=overwrite, resume=resume)
+        try:
+            if todo:
+                client, cluster = _client(scheduler, workers, connect_timeout)
+        except BaseException:  # no cluster: the folder just claimed goes again
+            if fresh:
+                _unclaim(out)
+            raise
         if progress or resume:
             print(f"campaign: {len(tasks)} runs, {len(done)} already done, submitting "
                   f"{len(todo)}", file=sys.stderr, flush=True)

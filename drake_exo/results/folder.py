@@ -272,6 +272,8 @@ def check_output_file(out: str | Path, kind: str, suffixes: tuple[str, ...], *,
     if text.strip() == "" or Path(text).suffix not in suffixes:
         raise _refuse(option, f"{text!r}: {what} is written as {names}")
     path = _resolve(out, option)
+    if os.path.islink(Path(text).expanduser()):
+        text = f"{text} (a link to {path})"
     if path.is_dir():
         raise _refuse(option, f"{text} is a folder; name a {names}")
     if os.path.lexists(path):
