@@ -232,3 +232,60 @@ def test_human_effort_without_a_push_reports_no_ratio(sandbox, capsys):
     assert result["effort_ratio_on_over_off"] is None
     assert result["reshaping_off"]["human_effort"] == 0.0
     assert tree(sandbox) == before
+
+
+def test_a_port_that_is_not_a_scheduler_leaves_nothing(sandbox, capsys):
+    """Something listens, but it is not a Dask scheduler (it never says a word, and Dask's
+    client would wait for its handshake forever): exit 2 naming --scheduler once
+    --connect-timeout has passed, nothing created."""
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen(8)  # the kernel completes the connection; nobody ever answers
+        port = server.getsockname()[1]
+        before = tree(sandbox)
+        got = run_entry(_mc("--scheduler", f"tcp://127.0.0.1:{port}",
+                            "--connect-timeout", "1"))
+    err = capsys.readouterr().err
+    assert got == 2, err
+    assert "Traceback" not in err
+    assert f"--scheduler: tcp://127.0.0.1:{port}" in err and "said nothing" in err
+    assert tree(sandbox) == before
+
+
+def test_a_cluster_that_cannot_start_takes_its_folder_back(sandbox, capsys):
+    """A listener that answers with bytes that are not Dask's passes the first probe; the
+    Dask client then fails after the campaign folder was claimed: exit 2 naming
+    --scheduler, and the folder is gone again."""
+    import threading
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(8)
+    server.settimeout(0.1)  # accept() wakes up to see whether the test is over
+    port = server.getsockname()[1]
+    over = threading.Event()
+
+    def answer() -> None:
+        while not over.is_set():
+            try:
+                conn, _ = server.accept()
+            except TimeoutError:
+                continue
+            with conn:
+                conn.sendall(b"HTTP/1.0 200 OK\r\n\r\nnot a scheduler\n")
+
+    thread = threading.Thread(target=answer, daemon=True)
+    thread.start()
+    try:
+        before = tree(sandbox)
+        got = run_entry(_mc("--scheduler", f"tcp://127.0.0.1:{port}",
+                            "--connect-timeout", "2"))
+    finally:
+        over.set()
+        thread.join()
+        server.close()
+    err = capsys.readouterr().err
+    assert got == 2, err
+    assert "Traceback" not in err and f"--scheduler: tcp://127.0.0.1:{port}" in err
+    assert "what answered is not a Dask scheduler" in err  # it got past the probe
+    assert tree(sandbox) == before

@@ -4,9 +4,12 @@ scheduler's address (``--scheduler tcp://HOST:PORT``), that something answers th
 
 A plain TCP connection is tried first: a refused connection or an unknown host is then an
 error within milliseconds (Dask's own client retries until its timeout, since a scheduler
-may be starting), and only a host that does not answer at all takes the whole timeout. This
-module imports neither Dask nor the simulation, so the analysis scripts call it before they
-do.
+may be starting), and only a host that does not answer at all takes the whole timeout. On
+``tcp://`` a Dask scheduler speaks first (its half of the handshake, as soon as it accepts):
+a listener that stays silent for the timeout is not one, and is refused here, because Dask's
+client does not time its handshake out and would wait forever. (The scheduler logs the probe
+as a connection "closed before handshake completed".) This module imports neither Dask nor
+the simulation, so the analysis scripts call it before they do.
 """
 
 from __future__ import annotations
@@ -80,13 +83,23 @@ def unreachable(address: str, timeout: float, reason: str) -> ConfigError:
 
 def probe_scheduler(address: str, timeout: float = DEFAULT_CONNECT_TIMEOUT) -> float:
     """Opens (and closes) a TCP connection to the scheduler at a valid ``address`` within
-    ``timeout`` s; returns the seconds it took. Raises ConfigError naming ``--scheduler``:
-    connection refused, unknown host, or no answer in time."""
+    ``timeout`` s and, on ``tcp://``, waits for its first byte (module docstring); returns
+    the seconds it took. Raises ConfigError naming ``--scheduler``: connection refused,
+    unknown host, no answer in time, or a listener that is not a Dask scheduler."""
     host, port = _split(address)
     start = time.monotonic()
     try:
-        with socket.create_connection((host, port), timeout=timeout):
-            pass
+        with socket.create_connection((host, port), timeout=timeout) as sock:
+            if address.startswith("tcp://"):
+                sock.settimeout(max(timeout - (time.monotonic() - start), 1e-3))
+                try:
+                    first = sock.recv(1)
+                except TimeoutError:
+                    raise unreachable(address, timeout, "something listens there but said "
+                                      "nothing: not a Dask scheduler") from None
+                if not first:
+                    raise unreachable(address, timeout, "something listens there but closed "
+                                      "the connection at once: not a Dask scheduler")
     except socket.gaierror as e:
         raise unreachable(address, timeout, f"unknown host {host!r}: {e.strerror or e}"
                           ) from None
