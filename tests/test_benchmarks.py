@@ -5,7 +5,7 @@ from bench import benchmarks as bm
 
 
 def test_floor_run_in_a_child_process_reports_its_own_statistics():
-    r = bm.run_isolated(bm.floor_run, 120.0, duration=0.2)
+    r = bm.run_isolated(bm.floor_run, None, duration=0.2)
     assert r["status"] == "ok", r
     assert r["sim_time_s"] == 0.2 and r["wall_s"] > 0
     assert r["stats"]["name"] == "runge_kutta3" and r["stats"]["accuracy"] == 1e-3
@@ -15,7 +15,7 @@ def test_floor_run_in_a_child_process_reports_its_own_statistics():
 
 
 def test_errors_in_the_child_are_reported_not_raised():
-    r = bm.run_isolated(bm.floor_run, 120.0, scenario="no_such_scenario")
+    r = bm.run_isolated(bm.floor_run, None, scenario="no_such_scenario")
     assert r["status"] == "error" and "no such scenario file" in r["error"]
 
 
@@ -81,7 +81,7 @@ def test_reshaper_alone_inline_runs_at_its_rk3_stability_limit():
     push = "human_force.pulses=[{onset: 0.0, duration: 1.0, amplitude: [10.0, 0.0], " \
            "rise_time: 0.1}]"
     overrides = [push, "reshaping.pdnn_integration=inline", "reshaping.settling_time=0.4"]
-    r = bm.run_isolated(bm.reshaper_run, 120.0, overrides=overrides, duration=0.5)
+    r = bm.run_isolated(bm.reshaper_run, None, overrides=overrides, duration=0.5)
     assert r["status"] == "ok", r
     assert r["applicable"] and r["windows"] and r["windows"][0]["t_i"] < 0.1
     assert r["live_time_s"] > 0.35 and r["monitored_steps"] == r["steps"]
@@ -92,7 +92,7 @@ def test_reshaper_alone_inline_runs_at_its_rk3_stability_limit():
 
 
 def test_event_floor_is_the_sensor_sampling_at_the_closed_loops_state_size():
-    r = bm.run_isolated(bm.event_floor_run, 120.0, duration=0.5)
+    r = bm.run_isolated(bm.event_floor_run, None, duration=0.5)
     assert r["status"] == "ok", r
     assert r["continuous_states"] == 1551  # 1,542 controller, 4 plant, 4 impedance, 1 stops
     assert r["event_periods"] == {"force_sensor": 0.005, "reshaper_check": 0.01}
