@@ -52,23 +52,31 @@ _OPTIONAL_COLUMNS = {"measured_state": 4, "adaptive_state_derivative": "adaptive
                      "state_adaptive": 4, "joint_reference_adaptive": 6, "tau_e_adaptive": 2,
                      "tau_adaptive": 2, "tau_command_adaptive": 2, "f_dis_adaptive": 2,
                      "F_h_adaptive": 2, "diagnostics_adaptive": "diagnostics",
-                     "measured_state_adaptive": 4}
-#: The two sample-time arrays: ``t`` (every signal) and ``t_adaptive`` (the adaptive state's
-#: samples, every ``weights_log_period``, a subset of ``t``).
+                     "measured_state_adaptive": 4, "desired": 6, "reference": 6,
+                     "latched_force": 2, "F_h_sensor": 2, "F_measured_sensor": 2,
+                     "desired_sensor": 6, "reference_sensor": 6}
+#: The sample-time arrays every results folder has: ``t`` (every signal without a grid of
+#: its own) and ``t_adaptive`` (the adaptive state's samples, every ``weights_log_period``,
+#: a subset of ``t``). Any other ``t_NAME`` (``t_sensor``) is the grid of the signals
+#: ``*_NAME``.
 _TIMES = ("t", "t_adaptive")
 
 
-def _grid(name: str) -> str:
-    """The sample times of signal ``name``."""
-    adaptive = name in ("adaptive_state", "adaptive_state_derivative") or name.endswith(
-        "_adaptive")
-    return "t_adaptive" if adaptive else "t"
+def _grid(name: str, grids) -> str:
+    """The sample times of signal ``name``: ``t_NAME`` for a signal ``*_NAME`` (and the
+    adaptive state and its rate), else ``t``."""
+    if name in ("adaptive_state", "adaptive_state_derivative"):
+        return "t_adaptive"
+    for grid in grids:
+        if grid != "t" and name.endswith(grid[1:]):
+            return grid
+    return "t"
 
 
-def _check_times(source: str, name: str, t: np.ndarray) -> None:
-    if t.ndim != 1 or len(t) < 2:
-        raise ConfigError(source, name, f"needs at least 2 sample times in one row, got shape "
-                          f"{t.shape}")
+def _check_times(source: str, name: str, t: np.ndarray, least: int = 2) -> None:
+    if t.ndim != 1 or len(t) < least:
+        raise ConfigError(source, name, f"needs at least {least} sample times in one row, "
+                          f"got shape {t.shape}")
     steps = np.diff(t)
     bad = np.flatnonzero(~(steps > 0))
     if len(bad):
@@ -106,8 +114,10 @@ def _load_signals(path: Path) -> dict[str, np.ndarray]:
     for name in _TIMES:
         if name not in signals:
             raise ConfigError(source, name, "missing: the file is incomplete")
+    grids = sorted(k for k in signals if k == "t" or k.startswith("t_"))
+    for name in grids:
         _check_values(source, name, signals[name], signals[name])
-        _check_times(source, name, signals[name])
+        _check_times(source, name, signals[name], 2 if name in _TIMES else 1)
     t, t_adaptive = signals["t"], signals["t_adaptive"]
     on_grid = np.clip(np.searchsorted(t, t_adaptive - 1e-9), 0, len(t) - 1)
     off = np.flatnonzero(~(np.abs(t[on_grid] - t_adaptive) < 1e-9))
@@ -120,12 +130,13 @@ def _load_signals(path: Path) -> dict[str, np.ndarray]:
             raise ConfigError(source, name, "missing: the file is incomplete")
     widths = {"diagnostics": len(DIAGNOSTICS)}
     for name, a in signals.items():
-        if name in _TIMES:
+        if name in grids:
             continue
-        times = signals[_grid(name)]
+        grid = _grid(name, grids)
+        times = signals[grid]
         if a.ndim not in (1, 2) or a.shape[0] != len(times):
             raise ConfigError(source, name, f"expected one row per sample of "
-                              f"'{_grid(name)}' ({len(times)} samples), got shape {a.shape}")
+                              f"'{grid}' ({len(times)} samples), got shape {a.shape}")
         _check_values(source, name, a, times)
     widths["adaptive_state"] = signals["adaptive_state"].shape[-1]
     for name, width in (*_SIGNAL_COLUMNS.items(), *_OPTIONAL_COLUMNS.items()):
@@ -134,7 +145,8 @@ def _load_signals(path: Path) -> dict[str, np.ndarray]:
         a = signals[name]
         width = widths.get(width, width) if isinstance(width, str) else width
         if a.ndim != 2 or (width is not None and a.shape[1] != width):
-            raise ConfigError(source, name, f"expected {len(signals[_grid(name)])} samples × "
+            raise ConfigError(source, name, f"expected {len(signals[_grid(name, grids)])} "
+                              "samples × "
                               f"{width if width is not None else 'N'} columns, got shape "
                               f"{a.shape}")
     return signals
