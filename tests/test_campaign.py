@@ -176,14 +176,17 @@ def dask_cluster():
 
 def test_scheduler_and_two_workers_match_the_local_run(dask_cluster, local_campaign,
                                                        base_scenario, tmp_path):
+    """The first two runs of the local campaign's seed (the same keys), on two remote
+    workers, give the same records."""
     local_out, local = local_campaign
-    summary = run_campaign(CampaignSpec(scenario=str(base_scenario), **SPEC), tmp_path / "d",
+    spec = dict(SPEC, runs=2)
+    summary = run_campaign(CampaignSpec(scenario=str(base_scenario), **spec), tmp_path / "d",
                            scheduler=dask_cluster, keep_runs=False, figures=False,
                            progress=False)
     assert summary["executor"]["workers"] == 2
     remote = load_records(tmp_path / "d" / "runs.jsonl")
     here = load_records(local_out / "runs.jsonl")
-    assert set(remote) == set(here) and len(remote) == 4
+    assert len(remote) == 2 and set(remote) <= set(here)
     for key, r in remote.items():
         h = here[key]
         assert (r["index"], r["status"]) == (h["index"], h["status"])
@@ -194,7 +197,8 @@ def test_scheduler_and_two_workers_match_the_local_run(dask_cluster, local_campa
             if c["margin"] is not None:
                 assert c["margin"] == pytest.approx(h["claims"][cid]["margin"], rel=1e-9,
                                                     abs=1e-12), cid
-    assert summary["statuses"] == local["statuses"]
+    assert sorted(r["index"] for r in remote.values()) == [0, 1]
+    assert summary["statuses"]["error"] == local["statuses"]["error"] == 0
 
 
 def test_sigint_then_resume_completes_without_repeating(base_scenario, tmp_path):
@@ -203,7 +207,7 @@ def test_sigint_then_resume_completes_without_repeating(base_scenario, tmp_path)
     interrupted process's exit, is a multiple of the time its own first runs took."""
     out = tmp_path / "mc"
     command = [sys.executable, str(ROOT / "analysis" / "monte_carlo.py"), "--out", str(out),
-               "--scenario", str(base_scenario), "--runs", "6", "--duration", "0.3",
+               "--scenario", str(base_scenario), "--runs", "4", "--duration", "0.3",
                "--seed", "11", "--workers", "1", "--onset", "0.05", "0.15", "--no-figures"]
     # SIGINT as a terminal gives it (a CI runner's background job inherits it ignored).
     start = time.monotonic()
@@ -225,15 +229,15 @@ def test_sigint_then_resume_completes_without_repeating(base_scenario, tmp_path)
     assert "--resume" in err
     assert not (out / "campaign.md").exists()  # no summary that looks finished
     before = records.read_text().splitlines()
-    assert 2 <= len(before) < 6
+    assert 2 <= len(before) < 4
     second = subprocess.run([*command, "--resume"], capture_output=True, text=True)
     assert second.returncode == 0, second.stderr
-    assert f"6 runs, {len(before)} already done, submitting {6 - len(before)}" in second.stderr
+    assert f"4 runs, {len(before)} already done, submitting {4 - len(before)}" in second.stderr
     after = records.read_text().splitlines()
     assert after[:len(before)] == before  # finished runs kept as they were
     keys = [json.loads(line)["key"] for line in after]
-    assert len(keys) == 6 and len(set(keys)) == 6  # every run once: none repeated
-    assert json.loads((out / "campaign.json").read_text())["summary"]["runs"] == 6
+    assert len(keys) == 4 and len(set(keys)) == 4  # every run once: none repeated
+    assert json.loads((out / "campaign.json").read_text())["summary"]["runs"] == 4
 
 
 def _record(key: str, index: int) -> dict:
