@@ -22,8 +22,10 @@ from drake_exo.simulation import simulate
 from drake_exo.verification.report import write_report
 from drake_exo.verification.verify import verify
 
-_COLUMNS = ("theorem5.barrier", "theorem4.kappa", "(62)", "omega.z1", "theorem3.settle",
-            "theorem3.residual", "reshape.window", "laws.tau", "proof.V2dot_53")
+_COLUMNS = ("theorem5.barrier", "theorem4.kappa", "(62)", "theorem3.rate_match", "laws.tau",
+            "proof.V2dot_53", "reference.rates", "reference.end_steps",
+            "impedance.integration", "joint_reference.acceleration", "interaction.tau_e",
+            "actuators.applied", "sensor.measured", "prior.G")
 
 
 def _simulate(path: Path, out: Path, duration: float | None, overrides: list[str]) -> Path:
@@ -86,7 +88,9 @@ def _verify_all(args, names: list[str], root: Path) -> int:
         write_report(v, folder, folder / "verification")
         claims = {c.id: c for c in v.claims}
         failed |= not v.passed
-        rows.append([name, "PASS" if v.passed else "FAIL",
+        counted = [c for c in v.claims if c.status != "n/a"]
+        held = sum(c.status == "pass" for c in counted)
+        rows.append([name, f"{'PASS' if v.passed else 'FAIL'} {held}/{len(counted)}",
                      *(f"{claims[c].status} ({claims[c].measured:.3g})"
                        if c in claims and claims[c].measured is not None else
                        claims.get(c).status if c in claims else "—" for c in _COLUMNS),
