@@ -174,7 +174,7 @@ def test_impedance_claims(relatch_run):
         scenario.impedance, inertia=[2.2, 2.2]))  # the folder documents another M
     assert _by_id(impedance_claims(heavier, s))["impedance.model_8"].status == "fail"
     r = s["reference_sensor"].copy()
-    r[:, 0] += 2e-4 * s["t_sensor"]              # x_r drifting from ∫ẋ_r
+    r[:, 0] += 2e-3 * s["t_sensor"]              # x_r drifting from ∫ẋ_r
     assert _by_id(impedance_claims(scenario, _edited(s, reference_sensor=r)))[
         "impedance.integration"].status == "fail"
 

@@ -26,17 +26,18 @@ from drake_exo.results.reader import latch_times
 from drake_exo.scenario import Scenario
 from drake_exo.verification.claims import Claim, claim, not_available
 
-__all__ = ["INTEGRATION_FLOOR", "MODEL_TOLERANCE", "impedance_claims"]
+__all__ = ["INTEGRATION_FACTOR", "INTEGRATION_FLOOR", "MODEL_TOLERANCE", "impedance_claims"]
 
 #: (8) evaluated on one instant's logged values: rounding of a few operations.
 MODEL_TOLERANCE = 1e-9
 #: The closed-form solution against the logged one, relative to max |e|, |ė| over the run
 #: (or the reference's own motion, when larger: without a push e is the integration error
-#: of x_r alone, not a deflection to scale by),
-#: is bounded by the closed loop's own integration error, which its error control keeps
-#: within the scenario's ``simulator.accuracy`` (relative): measured <= 1.3e-4 at the
-#: default 1e-3, largest just after the reference's events, where ẍ_d steps. A defect in (8)
-#: of 1 % moves it by O(1e-2). This is the floor for tighter accuracies (rounding).
+#: of x_r alone, not a deflection to scale by), is the closed loop's own global integration
+#: error. Error control bounds the local error of each step by ``simulator.accuracy``
+#: (relative); the global error it accumulates is a few times that, and proportional to it:
+#: the bound is this factor times the accuracy. A defect in (8) of 1 % moves it by O(1e-2).
+INTEGRATION_FACTOR = 10.0
+#: The floor for tight accuracies (rounding).
 INTEGRATION_FLOOR = 1e-6
 
 
@@ -111,7 +112,7 @@ def impedance_claims(scenario: Scenario, s: dict) -> list[Claim]:
             k = int(np.argmax(err))
             if err[k] > worst:
                 worst, at = float(err[k]), float(t[k])
-    tolerance = max(float(scenario.simulator.accuracy), INTEGRATION_FLOOR)
+    tolerance = max(INTEGRATION_FACTOR * float(scenario.simulator.accuracy), INTEGRATION_FLOOR)
     force = "held between samples" if held else "linear between samples"
     if not (held or smooth):
         why = ("an unsampled sensor's filtered, noisy F_measured between its samples is not "
@@ -119,7 +120,8 @@ def impedance_claims(scenario: Scenario, s: dict) -> list[Claim]:
     elif not uniform:
         why = "the sensor-rate log is not uniformly sampled"
     else:
-        why = f"worst at t = {at:.4f} s; h = {h:.4g} s; bound = simulator.accuracy"
+        why = (f"worst at t = {at:.4f} s; h = {h:.4g} s; "
+               f"bound = {INTEGRATION_FACTOR:g} × simulator.accuracy")
     return [
         claim("impedance.model_8", "ẍ_r of the logged reference equals (8) on the logged x_r, "
               "ẋ_r, x_d, ẋ_d, ẍ_d and F_measured with the scenario's M, D, K (max |difference| "
