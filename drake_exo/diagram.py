@@ -26,10 +26,18 @@ study can swap one law for another without touching a block.
 
 import dataclasses
 from collections.abc import Mapping
+from pathlib import Path
 
 import numpy as np
-from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, OutputPort
-from pydrake.systems.primitives import Adder, Gain, LogVectorOutput, Multiplexer, VectorLogSink
+from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort, System
+from pydrake.systems.primitives import (
+    Adder,
+    ConstantVectorSource,
+    Gain,
+    LogVectorOutput,
+    Multiplexer,
+    VectorLogSink,
+)
 
 from drake_exo.blocks.actuators import AddActuators
 from drake_exo.blocks.baseline_controllers import (
@@ -38,6 +46,14 @@ from drake_exo.blocks.baseline_controllers import (
     PDGravityController,
 )
 from drake_exo.blocks.blf_adaptive_controller import BLFAdaptiveController
+from drake_exo.blocks.controller_config import CONTROLLER_KINDS
+from drake_exo.blocks.controller_protocol import (
+    CONTROLLER_INPUTS,
+    CONTROLLER_OPTIONAL_INPUTS,
+    CONTROLLER_OUTPUTS,
+    ControllerSetup,
+    optional_controller_outputs,
+)
 from drake_exo.blocks.disturbance import AddDisturbance
 from drake_exo.blocks.encoders import Encoders
 from drake_exo.blocks.exoskeleton import (
@@ -51,23 +67,35 @@ from drake_exo.blocks.human_force import AddHumanForce
 from drake_exo.blocks.impedance_model import AddImpedanceModel, ImpedanceModel
 from drake_exo.blocks.interaction import HandleForce, InteractionTorque
 from drake_exo.blocks.joint_reference import JointReference
-from drake_exo.blocks.trajectory_reshaper import TrajectoryReshaper
+from drake_exo.blocks.latched_reshaper import LATCHED_KINDS, LatchedReshaper
+from drake_exo.blocks.plugins import check_ports, construct, load_class, option_values
+from drake_exo.blocks.reshaper_protocol import (
+    RESHAPER_DEFAULTS,
+    RESHAPER_INPUTS,
+    RESHAPER_OUTPUTS,
+    ReshaperSetup,
+    optional_reshaper_outputs,
+)
+from drake_exo.blocks.tracking_diagnostics import TrackingDiagnostics
+from drake_exo.blocks.trajectory_reshaper import RESHAPER_KINDS, TrajectoryReshaper
+from drake_exo.config_io import ConfigError
 from drake_exo.laws.controller_parameters import controller_parameters
 from drake_exo.laws.desired_trajectory import DesiredTrajectory
-from drake_exo.laws.kinematics import ArmKinematics
+from drake_exo.laws.kinematics import ArmDynamics, ArmKinematics
 from drake_exo.laws.law_set import PAPER_LAWS, Laws
-from drake_exo.scenario import Scenario
+from drake_exo.scenario import Scenario, blame_overrides
 
 __all__ = ["BLOCKS", "LOG_SUFFIXES", "ExoDiagram", "LoggedSignal", "build_diagram", "logged_output",
-           "make_controller"]
+           "make_controller", "make_reshaper"]
 
 #: The blocks of Fig. 2 and the names of the systems in each (rendered as clusters).
 BLOCKS = {
     "human": ("human_force", "force_sensor"),
-    "outer_loop": ("trajectory_reshaper", "impedance_model_inputs", "impedance_model",
-                   "impedance_model_outputs", "joint_reference"),
-    "inner_loop": ("encoders", "interaction_torque", "controller", "actuators",
-                   "actuator_faults"),
+    "outer_loop": ("trajectory_reshaper", *(f"reshaper_{name}" for name in RESHAPER_DEFAULTS),
+                   "impedance_model_inputs", "impedance_model", "impedance_model_outputs",
+                   "joint_reference"),
+    "inner_loop": ("encoders", "interaction_torque", "controller", "controller_diagnostics",
+                   "actuators", "actuator_faults"),
     "exoskeleton": ("plant", "scene_graph", "handle_force", "minus_f_dis", "joint_stops",
                     "applied_generalized_force"),
     "disturbance": ("disturbance", "disturbance_bias", "disturbance_sum"),
@@ -108,9 +136,9 @@ class ExoDiagram:
     exo: ExoskeletonPlant
     kinematics: ArmKinematics
     desired: DesiredTrajectory
-    reshaper: TrajectoryReshaper
+    reshaper: System  # TrajectoryReshaper, LatchedReshaper or a user's (reshaping.kind)
     impedance: ImpedanceModel
-    controller: LeafSystem  # BLFAdaptiveController, or a baseline (controller.kind)
+    controller: System  # BLFAdaptiveController, a baseline or a user's (controller.kind)
     q0: np.ndarray
     #: Where each logged exported output is (``build_diagram``'s ``log_periods``).
     loggers: dict[str, LoggedSignal] = dataclasses.field(default_factory=dict)
@@ -127,20 +155,87 @@ def _nominal_plant(scenario: Scenario) -> ExoskeletonPlant:
     return AddExoskeletonPlant(DiagramBuilder(), nominal)
 
 
-def make_controller(scenario: Scenario, laws: Laws = PAPER_LAWS) -> LeafSystem:
-    """The inner-loop controller ``controller.kind`` selects (``blf_nn``: the paper's),
-    built for the nominal subject (its prior and its model)."""
+def _base_folder(scenario: Scenario, field: str) -> Path:
+    """Where a relative file named by ``field`` is found: the current folder when the field
+    was set on the command line (``--set``) or the scenario comes from no file, else the
+    scenario file's folder."""
+    on_command_line = any(field == key or field.startswith(f"{key}.")
+                          for key in scenario.overrides)
+    source = Path(scenario.source)
+    return Path.cwd() if on_command_line or not source.is_file() else source.resolve().parent
+
+
+def _user_system(scenario: Scenario, section: str, setup, protocol: dict) -> System:
+    """The user class named by ``<section>.kind``, constructed with ``<section>.options``
+    and checked against ``protocol`` (``plugins.check_ports``'s keyword arguments). A
+    ConfigError names the field (or the command-line option that set it)."""
+    config = getattr(scenario, section)
+    field = f"{section}.kind"
+    try:
+        cls = load_class(config.kind, scenario.source, field, _base_folder(scenario, field))
+        system = construct(cls, setup, option_values(config.options), scenario.source, field,
+                           f"{section}.options")
+        check_ports(system, scenario.source, field, **protocol)
+    except ConfigError as e:
+        raise blame_overrides(e, scenario.overrides) from None
+    return system
+
+
+def make_controller(scenario: Scenario, laws: Laws = PAPER_LAWS) -> System:
+    """The inner-loop controller ``controller.kind`` selects (``blf_nn``: the paper's; a
+    baseline; or a user class of the protocol of ``blocks.controller_protocol``), built for
+    the nominal subject (its prior and its model)."""
     config = scenario.controller
     nominal = _nominal_plant(scenario)
     if config.kind == "pd_gravity":
         return PDGravityController(config, nominal)
     if config.kind == "computed_torque":
         return ComputedTorqueController(config, nominal)
+    if config.kind not in CONTROLLER_KINDS:
+        setup = ControllerSetup(config=config, nominal=nominal,
+                                dynamics=ArmDynamics.from_plant(nominal.plant), laws=laws)
+        return _user_system(scenario, "controller", setup, dict(
+            inputs=CONTROLLER_INPUTS, outputs=CONTROLLER_OUTPUTS,
+            optional_inputs=CONTROLLER_OPTIONAL_INPUTS,
+            optional_outputs=optional_controller_outputs()))
     parameters = controller_parameters(config, nominal.geometry, PlantModel(nominal),
                                        laws.fit_prior)
     if config.kind == "blf_fixed":
         return BLFFixedController(config, parameters, laws)
     return BLFAdaptiveController(parameters, laws)
+
+
+def make_reshaper(scenario: Scenario, desired: DesiredTrajectory,
+                  laws: Laws = PAPER_LAWS) -> System:
+    """The trajectory reshaper ``reshaping.kind`` selects: ``pdnn`` (the paper's,
+    ``TrajectoryReshaper``), ``none`` (the same block without its latch: x_d* unchanged),
+    ``exact_qp`` and ``closed_form`` (``LatchedReshaper``), or a user class of the protocol
+    of ``blocks.reshaper_protocol``."""
+    config, kind = scenario.reshaping, scenario.reshaping.active_kind
+    if kind == "pdnn":
+        return TrajectoryReshaper(config, desired, scenario.duration, laws)
+    if kind == "none":
+        return TrajectoryReshaper(dataclasses.replace(config, enabled=False), desired,
+                                  scenario.duration, laws)
+    setup = ReshaperSetup(config=config, desired=desired, duration=scenario.duration,
+                          laws=laws)
+    if kind in LATCHED_KINDS:
+        return LatchedReshaper(setup, kind)
+    assert kind not in RESHAPER_KINDS, kind
+    return _user_system(scenario, "reshaping", setup, dict(
+        inputs=RESHAPER_INPUTS, outputs=RESHAPER_OUTPUTS,
+        optional_outputs=optional_reshaper_outputs(config.num_waypoints),
+        no_feedthrough=tuple(RESHAPER_OUTPUTS)))
+
+
+def _output_or_default(builder: DiagramBuilder, system: System, name: str, size: int,
+                       value: float) -> OutputPort:
+    """``system``'s output ``name``, or a constant source of ``size`` entries ``value``
+    named "reshaper_<name>" (an optional output a user's reshaper does not have)."""
+    if system.HasOutputPort(name):
+        return system.GetOutputPort(name)
+    source = builder.AddNamedSystem(f"reshaper_{name}", ConstantVectorSource(np.full(size, value)))
+    return source.get_output_port()
 
 
 def _add_loggers(builder: DiagramBuilder, exports: Mapping[str, OutputPort],
@@ -221,9 +316,8 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
     builder.Connect(force.F_true, handle.GetInputPort("F_h"))
 
     # outer_loop: reshaper (QP by the PDNN), impedance model (8), inverse kinematics.
-    reshaper = builder.AddNamedSystem(
-        "trajectory_reshaper",
-        TrajectoryReshaper(scenario.reshaping, desired, scenario.duration, laws))
+    reshaper = builder.AddNamedSystem("trajectory_reshaper",
+                                      make_reshaper(scenario, desired, laws))
     impedance = AddImpedanceModel(builder, scenario.impedance, desired(0.0)[0], laws=laws)
     joints = builder.AddNamedSystem("joint_reference", JointReference(kinematics, laws))
     # Which sample a check decides on (reshaping.latch_sample): the held one, or the one the
@@ -270,17 +364,29 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
         "tau_command": controller.GetOutputPort("tau"),
         "tau_e": interaction.get_output_port(),
     }
-    for name in ("desired", "x_d", "xdot_d", "residual", "gap", "latch_time", "control_points",
-                 "latched_force"):
+    for name in ("desired", "x_d", "xdot_d"):
         exports[name] = reshaper.GetOutputPort(name)
+    for name, size in optional_reshaper_outputs(scenario.reshaping.num_waypoints).items():
+        exports[name] = _output_or_default(builder, reshaper, name, size,
+                                           RESHAPER_DEFAULTS[name])
     exports["F_sample"] = force.F_sample
     exports["reference"] = impedance.reference
     exports["x_r"], exports["xdot_r"] = impedance.x_r, impedance.xdot_r
     for name in ("q_r", "qdot_r", "joint_reference"):
         exports[name] = joints.GetOutputPort(name)
+    monitor = None
+    if not (controller.HasOutputPort("diagnostics") and controller.HasOutputPort(
+            "adaptive_state")):  # a user's controller without them
+        monitor = builder.AddNamedSystem("controller_diagnostics",
+                                         TrackingDiagnostics(scenario.controller.k_d))
+        builder.Connect(measured_state, monitor.GetInputPort("state"))
+        builder.Connect(joints.GetOutputPort("joint_reference"),
+                        monitor.GetInputPort("reference"))
     for name in ("diagnostics", "adaptive_state", "adaptive_state_derivative"):
         if controller.HasOutputPort(name):  # baselines have no adaptive state rate
             exports[name] = controller.GetOutputPort(name)
+        elif monitor is not None and monitor.HasOutputPort(name):
+            exports[name] = monitor.GetOutputPort(name)
     if measured_state is not state:
         exports["measured_state"] = measured_state
     for name, port in exports.items():

@@ -10,6 +10,7 @@ import dataclasses
 
 import numpy as np
 
+from drake_exo.blocks.plugins import check_kind
 from drake_exo.config_io import ConfigError
 
 __all__ = ["CONTROLLER_KINDS", "DIAGNOSTICS", "MAX_FIT_SAMPLES", "MAX_RBF_CENTRES_Q",
@@ -76,9 +77,15 @@ class ControllerConfig:
       observer loop and slow enough not to limit explicit integrator steps.
     """
 
-    #: Which inner-loop controller runs: "blf_nn" (the paper's), or a baseline of
-    #: ``blocks.baseline_controllers``: "pd_gravity", "computed_torque", "blf_fixed".
+    #: Which inner-loop controller runs: "blf_nn" (the paper's), a baseline of
+    #: ``blocks.baseline_controllers`` ("pd_gravity", "computed_torque", "blf_fixed"), or a
+    #: user class, "package.module:ClassName" or "path/to/file.py:ClassName"
+    #: (``blocks.controller_protocol``, README "Extending").
     kind: str = "blf_nn"
+    #: Keyword arguments of a user class (``ClassName(setup, **options)``): numbers, lists of
+    #: numbers, strings, booleans; built-in kinds take none.
+    options: dict[str, list[float] | float | int | bool | str] = dataclasses.field(
+        default_factory=dict)
     #: k_d, the barrier on ‖z1‖ [rad] (32).
     k_d: float = 0.3
     #: K1 (36) [1/s].
@@ -197,8 +204,11 @@ def validate_gains(config: ControllerConfig, source: str = "<controller>") -> No
         raise ConfigError(source, "controller.filter_time_constant",
                           f"needs >= 1e-4 s (a faster filter stalls the integrator), got "
                           f"{config.filter_time_constant!r}")
-    options = {"kind": CONTROLLER_KINDS,
-               "observer_error": ("residual", "oracle"),
+    if not check_kind(source, "controller.kind", config.kind, CONTROLLER_KINDS) and (
+            config.options):
+        raise ConfigError(source, "controller.options", f"the built-in kind {config.kind!r} "
+                          f"takes no options, got {config.options!r}")
+    options = {"observer_error": ("residual", "oracle"),
                "initial_weights": ("nominal_fit", "zero"),
                "leakage_target": ("zero", "initial")}
     for name, allowed in options.items():

@@ -40,6 +40,7 @@ outputs depend on time and state only, never on F_h.
 """
 
 import dataclasses
+import time
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -52,6 +53,7 @@ from drake_exo.blocks.pdnn_network import (
     pdnn_field_rate_rows,
     pdnn_field_rows,
 )
+from drake_exo.blocks.plugins import check_kind
 from drake_exo.config_io import ConfigError, check_finite, check_nonnegative, check_positive
 from drake_exo.laws.bezier import BezierBasis, deformation_points
 from drake_exo.laws.desired_trajectory import DesiredTrajectory
@@ -61,8 +63,8 @@ from drake_exo.laws.pdnn import LinearTrajectory
 from drake_exo.laws.reshaping_qp import QpSolver, ScaledReshapingQp, lvi_residual
 
 __all__ = ["LATCH_ON", "LATCH_SAMPLES", "PAST_END_POLICIES", "PDNN_INTEGRATION",
-           "PDNN_INTEGRATORS", "STATE_SCALE", "ReshapingConfig", "ReshapingWindow",
-           "TrajectoryReshaper"]
+           "PDNN_INTEGRATORS", "RESHAPER_KINDS", "STATE_SCALE", "ReshapingConfig",
+           "ReshapingWindow", "TrajectoryReshaper"]
 
 #: What to do with a window that would end after the run's duration.
 PAST_END_POLICIES = ("skip", "run_past")
@@ -77,11 +79,27 @@ PDNN_INTEGRATION = ("per_window", "inline")
 PDNN_INTEGRATORS = ("radau3", "radau1", "implicit_euler", "runge_kutta3")
 
 
+#: Built-in values of ``reshaping.kind`` (README, "Extending"; a user class is
+#: "package.module:ClassName" or "path/to/file.py:ClassName", ``blocks.plugins``).
+RESHAPER_KINDS = ("pdnn", "exact_qp", "closed_form", "none")
+#: A value of ``options``: a number, a list of numbers, a string or a boolean.
+OptionValue = list[float] | float | int | bool | str
+
+
 @dataclasses.dataclass
 class ReshapingConfig:
     """Scenario section ``reshaping`` (Sec. III)."""
 
-    #: False passes x_d* through unchanged (the "reshaping off" comparison).
+    #: Which reshaper runs: "pdnn" (the paper's: the QP (19)-(21) by the LVI-PDNN (27), this
+    #: module), "exact_qp" (the QP solved exactly at each latch, no network dynamics),
+    #: "closed_form" (Losey & O'Malley's minimum-jerk deformation, no box (21)), "none"
+    #: (x_d* unchanged, the impedance model only; the same as ``enabled: false``), or a
+    #: user class ("package.module:ClassName", "path/to/file.py:ClassName").
+    kind: str = "pdnn"
+    #: Keyword arguments of a user class (``ClassName(setup, **options)``); built-in kinds
+    #: take none.
+    options: dict[str, OptionValue] = dataclasses.field(default_factory=dict)
+    #: False passes x_d* through unchanged (the "reshaping off" comparison): ``kind: none``.
     enabled: bool = True
     #: N, waypoints per window (11 in the paper); at least 5 so one waypoint is free of (15).
     num_waypoints: int = 11
@@ -137,7 +155,20 @@ class ReshapingConfig:
         """Δt = (N − 1) δ [s]."""
         return (self.num_waypoints - 1) * self.delta
 
+    @property
+    def active_kind(self) -> str:
+        """The reshaper that runs: ``kind``, or "none" when ``enabled`` is false."""
+        return self.kind if self.enabled else "none"
+
     def validate(self, source: str) -> None:
+        if check_kind(source, "reshaping.kind", self.kind, RESHAPER_KINDS):
+            pass  # a user class: imported and checked when the diagram is built
+        elif self.options:
+            raise ConfigError(source, "reshaping.options", f"the built-in kind {self.kind!r} "
+                              f"takes no options, got {self.options!r}")
+        if not self.enabled and self.kind not in ("pdnn", "none"):
+            raise ConfigError(source, "reshaping.enabled", f"false means kind: none, which "
+                              f"contradicts kind: {self.kind!r} (set one of the two)")
         if not self.num_waypoints >= 5:
             raise ConfigError(source, "reshaping.num_waypoints",
                               f"must be >= 5 (B of (15) pins 4 waypoints), "
@@ -262,6 +293,8 @@ class TrajectoryReshaper(LeafSystem):
             relatch_interval=config.relatch_interval, window=config.window,
             past_end_policy=config.past_end_policy, duration=duration)
         self._inline = config.pdnn_integration == "inline"
+        #: Windows latched and the wall time [s] spent computing them (``latch_statistics``).
+        self._stats = {"windows": 0, "wall_s": 0.0}
         self._window_integrator = None if self._inline else WindowIntegrator(
             self._qp, self._lam, config.pdnn_integrator, config.pdnn_accuracy, row_matrices)
 
@@ -320,6 +353,11 @@ class TrajectoryReshaper(LeafSystem):
     def window_integrator(self) -> WindowIntegrator | None:
         """The per-window network integrator (None inline), for its statistics."""
         return self._window_integrator
+
+    def latch_statistics(self) -> dict:
+        """Windows latched so far and the wall time [s] spent computing them (the exact
+        optimum, the network's trajectory), over all contexts of this system."""
+        return dict(self._stats)
 
     def latched_window(self, context) -> ReshapingWindow:
         """The window in ``context`` (with its exact optimum ``x_opt``), for verification."""
@@ -413,7 +451,10 @@ class TrajectoryReshaper(LeafSystem):
         pushing, ended = decision.pushing, decision.ended
         abstract = state.get_mutable_abstract_state(self._window_index)
         if decision.latch:
+            start = time.perf_counter()
             new = self._new_window(t, force, window, self.pdnn_state(context))
+            self._stats["windows"] += 1
+            self._stats["wall_s"] += time.perf_counter() - start
             abstract.set_value(dataclasses.replace(new, pushing=pushing) if onset else new)
             if self._inline:
                 state.get_mutable_continuous_state().SetFromVector(np.zeros(2 * self._n))

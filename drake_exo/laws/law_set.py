@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from drake_exo.laws import bezier, blf, reshaping_qp, sensor
+from drake_exo.laws import bezier, blf, deformation, reshaping_qp, sensor
 from drake_exo.laws.actuation import saturation_limits
 from drake_exo.laws.controller_parameters import PriorFit, fit_nominal_weights
 from drake_exo.laws.impedance import impedance_matrices
@@ -53,6 +53,13 @@ class Laws:
     moving_bezier_deformation: Callable = bezier.moving_bezier_deformation
     #: Earlier windows' deformations added to x_d*: ``bezier.add_frozen_deformations``.
     add_frozen_deformations: Callable = bezier.add_frozen_deformations
+    #: The reshaping baselines' deformations fixed at the latch (``reshaping.kind``):
+    #: Φ* of (19)-(21), ``deformation.exact_deformation(qp, solver, x_d, f_h, lower,
+    #: upper)``; the closed form α H F̂_h, ``deformation.closed_form_shape(n)`` and
+    #: ``deformation.closed_form_deformation(shape, alpha, f_h)``.
+    exact_deformation: Callable = deformation.exact_deformation
+    closed_form_shape: Callable[[int], np.ndarray] = deformation.closed_form_shape
+    closed_form_deformation: Callable = deformation.closed_form_deformation
     #: (A, B, C, D) of the impedance model (8): ``impedance.impedance_matrices(config)``.
     impedance_matrices: Callable = impedance_matrices
     #: (q_r*, q̇_r*, q̈_r*) from the task reference: ``ArmKinematics.joint_reference``

@@ -30,7 +30,7 @@ from drake_exo.results.replay import replay_html, write_replay
 from drake_exo.simulation import RunResult
 
 __all__ = ["ResultsWriter", "derived_signals", "pdnn_integration", "pdnn_max_gap",
-           "summarize"]
+           "reshaper_statistics", "summarize"]
 
 
 def _versions() -> dict:
@@ -69,7 +69,8 @@ def summarize(result: RunResult) -> dict:
     return dict(
         scenario=dict(source=scenario.source, description=scenario.description,
                       subject=scenario.subject.name, duration=scenario.duration,
-                      seed=scenario.seed, controller_kind=scenario.controller.kind),
+                      seed=scenario.seed, controller_kind=scenario.controller.kind,
+                      reshaping_kind=scenario.reshaping.active_kind),
         sim_time_s=stats["sim_time_s"],
         wall_time_s=stats["wall_time_s"],
         real_time_factor=stats["sim_time_s"] / stats["wall_time_s"],
@@ -83,14 +84,32 @@ def summarize(result: RunResult) -> dict:
         human_effort=float(np.trapezoid(force_sq, t)),
         pdnn_max_gap=pdnn_max_gap(result),
         pdnn_integration=pdnn_integration(result),
+        reshaper=reshaper_statistics(result),
         versions=_versions(),
     )
+
+
+def reshaper_statistics(result: RunResult) -> dict:
+    """The reshaper that ran (``reshaping.kind``; "none" when disabled) and, for a built-in
+    one, the windows it latched and the wall time per window [ms] spent computing them (the
+    exact optimum and the network's trajectory for pdnn, the optimum for exact_qp, the
+    formula for closed_form; None for a user's reshaper)."""
+    kind = result.scenario.reshaping.active_kind
+    stats = getattr(result.exo.reshaper, "latch_statistics", None)
+    if kind == "none" or stats is None:
+        return dict(kind=kind, windows=None, ms_per_window=None)
+    totals = stats()
+    return dict(kind=kind, windows=totals["windows"],
+                ms_per_window=1e3 * totals["wall_s"] / max(totals["windows"], 1))
 
 
 def pdnn_integration(result: RunResult) -> dict:
     """How the PDNN was integrated: the mode and, per window, its own Simulator's steps,
     field evaluations and wall time [ms], and how many windows needed the projection of
-    (27) (``WindowIntegrator``; per_window; zeros without a window)."""
+    (27) (``WindowIntegrator``; per_window; zeros without a window). For another
+    ``reshaping.kind`` the mode is "n/a"."""
+    if result.scenario.reshaping.active_kind not in ("pdnn", "none"):
+        return dict(mode="n/a", reason=f"reshaping.kind = {result.scenario.reshaping.kind}")
     integrator = result.exo.reshaper.window_integrator
     out = dict(mode=result.scenario.reshaping.pdnn_integration)
     if integrator is not None:

@@ -88,6 +88,7 @@ def summary_claims(scenario: Scenario, s: dict, summary: dict,
               (recorded, "scenario.duration", scenario.duration),
               (recorded, "scenario.seed", scenario.seed),
               (recorded, "scenario.controller_kind", scenario.controller.kind),
+              (recorded, "scenario.reshaping_kind", scenario.reshaping.active_kind),
               (integrator, "integrator.name", sim.integration_scheme),
               (integrator, "integrator.accuracy", sim.accuracy),
               (integrator, "integrator.max_step_size", sim.max_step_size))
@@ -109,7 +110,8 @@ def summary_claims(scenario: Scenario, s: dict, summary: dict,
         ("k_d", "summary's k_d equals scenario.yaml's controller.k_d",
          rel(number("k_d", summary["k_d"]), scenario.controller.k_d), 0.0, ""),
         ("scenario", "summary.json and scenario.yaml agree on every field both hold (subject, "
-         "description, duration, seed, controller kind, integrator name, accuracy, max step)",
+         "description, duration, seed, controller and reshaping kinds, integrator name, "
+         "accuracy, max step)",
          float(len(mismatched)), 0.0, "; ".join(
              ([f"mismatched: {mismatched}"] if mismatched else [])
              + ([f"not in summary.json: {absent}"] if absent else []))),

@@ -12,8 +12,8 @@ from drake_exo.scenario import Scenario
 from drake_exo.verification.claims import Claim, claim, diagnostic, not_available
 from drake_exo.verification.law_oracle import LawOracle
 
-__all__ = ["IDENTITY_TOLERANCE", "LAW_IDS", "LAW_TOLERANCE", "PRIOR_TOLERANCE", "law_claims",
-           "oracle_for", "prior_claims"]
+__all__ = ["IDENTITY_TOLERANCE", "LAW_IDS", "LAW_TOLERANCE", "PRIOR_IDS", "PRIOR_TOLERANCE",
+           "law_claims", "oracle_for", "prior_claims"]
 
 
 #: Tolerance of the re-derived laws (relative to each signal's largest value over the run).
@@ -38,6 +38,8 @@ _LAW_BLOCKS = (("laws.W_D", ("W_D",), "(45)", "Ŵ̇_D, D-network law"),
                ("laws.observer", ("z_hat",), "(44)", "ẑ̇, observer state"),
                ("laws.filters", ("v_f", "u_f"), "Sec. V, README", "q̈ and τ filter rates"))
 LAW_IDS = ("laws.tau", "laws.f_hat", "laws.residual", *(b[0] for b in _LAW_BLOCKS))
+#: The claims of ``prior_claims``.
+PRIOR_IDS = ("prior.D", "prior.C", "prior.G")
 
 
 def law_claims(scenario: Scenario, s: dict, plant) -> list[Claim]:
@@ -161,7 +163,7 @@ def prior_claims(scenario: Scenario, s: dict, plant) -> list[Claim]:
     the predictions S Ŵ(0) against S W_oracle on the fit's samples (relative RMS, per
     network). A fit to a wrong model (mass, gravity's or damping's sign) fails."""
     c = scenario.controller
-    ids = ("prior.D", "prior.C", "prior.G")
+    ids = PRIOR_IDS
     if c.initial_weights != "nominal_fit" or "adaptive_state" not in s:
         return [not_available(i, "prior fit", "ControllerConfig.initial_weights",
                               "initial_weights is not nominal_fit") for i in ids]

@@ -15,6 +15,7 @@ import dataclasses
 
 import numpy as np
 
+from drake_exo.blocks.controller_config import CONTROLLER_KINDS
 from drake_exo.blocks.exoskeleton import PlantModel
 from drake_exo.laws.controller_parameters import controller_layout, fit_ridge
 from drake_exo.laws.rbf import RBFLattice
@@ -333,7 +334,8 @@ def baseline_lyapunov_claims(scenario: Scenario, s: dict
     V1 = oracle.blf_values(s["state"][:, :2] - s["q_r"], float(scenario.controller.k_d))
     nan = np.full_like(t, np.nan)
     series = dict(t=t, V1=V1, V2=nan, V3=nan, V3dot=nan, kappa=np.nan, Z=np.nan)
-    reason = (f"controller.kind = {kind}: Theorem 4 (V2, V3, (62), (66), the compact sets) "
-              f"is about the adaptive laws (45)-(48), which this baseline does not run")
+    who = ("a user controller" if kind not in CONTROLLER_KINDS else "a baseline")
+    reason = (f"controller.kind = {kind}: {who}; Theorem 4 (V2, V3, (62), (66), the compact "
+              f"sets) is about the adaptive laws (45)-(48), which it does not run")
     return [not_available("theorem4.lyapunov", "V3 analysis of Theorem 4", "(54)-(68)",
                           reason)], {}, series

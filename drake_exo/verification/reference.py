@@ -22,6 +22,7 @@ import numpy as np
 
 from drake_exo.results.reader import latch_times
 from drake_exo.scenario import Scenario
+from drake_exo.verification.applicability import reshaper_skip
 from drake_exo.verification.claims import Claim, claim, not_available
 from drake_exo.verification.reshape_oracle import ExactWindow, bernstein, pinned
 
@@ -169,10 +170,9 @@ _IDS = ("reference.curve", "reference.rates", "reference.differences.velocity",
 
 def reference_claims(scenario: Scenario, s: dict) -> list[Claim]:
     """The claims of the module docstring (``reference.*``)."""
-    cfg = scenario.reshaping
-    if not cfg.enabled:
-        return [not_available(i, "reshaped reference", "Sec. IV", "reshaping disabled")
-                for i in _IDS]
+    why = reshaper_skip(scenario, "window")
+    if why is not None:
+        return [not_available(i, "reshaped reference", "Sec. IV", why) for i in _IDS]
     missing = [k for k in LOGGED if k not in s]
     if missing:
         return [not_available(i, "reshaped reference", "Sec. IV", f"the run did not log "
@@ -300,6 +300,10 @@ def _network_claim(scenario: Scenario, s: dict, events: Events) -> Claim:
     """Every window whose waypoints stay inside (21): logged P, Ṗ, P̈ against the exact
     network from v = 0 for the logged F̂_h."""
     cfg = scenario.reshaping
+    why = reshaper_skip(scenario, "pdnn")
+    if why is not None:
+        return not_available("reference.network", "network against the exact PDNN", "(27)",
+                             why)
     n = cfg.num_waypoints
     t = s["t"]
     cp = s["control_points"].reshape(len(t), 3, 2, n)

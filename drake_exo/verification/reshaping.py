@@ -7,7 +7,9 @@ from drake_exo.laws import reshaping_qp as rq
 from drake_exo.laws.desired_trajectory import DesiredTrajectory
 from drake_exo.results.reader import latch_times
 from drake_exo.scenario import Scenario
+from drake_exo.verification.applicability import reshaper_skip
 from drake_exo.verification.claims import Claim, claim, not_available
+from drake_exo.verification.fixed_window import fixed_window_claim
 from drake_exo.verification.reference import exact_windows, reshaper_events
 from drake_exo.verification.reshape_oracle import ExactWindow
 
@@ -45,8 +47,18 @@ def pdnn_claims(scenario: Scenario, s: dict) -> tuple[list[Claim], dict, dict]:
     rho = float(np.linalg.svd(qp.H, compute_uv=False)[-1] ** 2)
     linear_rate = lam * rq.rate_spread(qp.H)[1]
     t_fine = rq.settling_units(cfg.num_waypoints, qp.beta, FINE_TOLERANCE) / lam
+    skip = reshaper_skip(scenario, "pdnn")
+    if skip is not None and cfg.active_kind != "none":  # another reshaper: no network
+        quantities = dict(lambda_=lam, rho=rho, lambda_rho=lam * rho, linear_rate=linear_rate,
+                          fine_time=t_fine, settling_time=cfg.settling_time, windows=[])
+        series = dict(t=t, gap=gap, residual=res, windows=[], lambda_rho=lam * rho,
+                      linear_rate=linear_rate, settling_time=cfg.settling_time,
+                      fine_time=t_fine)
+        return ([not_available(f"theorem3.{n}", f"PDNN {n}", "Theorem 3", skip)
+                 for n in ("settle", "residual", "rate", "rate_match")], quantities, series)
     starts = latch_times(s["latch_time"])
-    events = reshaper_events(scenario, s) if cfg.enabled else "reshaping disabled"
+    events = (reshaper_events(scenario, s) if cfg.active_kind == "pdnn"
+              else "reshaping disabled")
     exact = ({} if isinstance(events, str) else
              {t_i: w for t_i, _, w in exact_windows(scenario, s, events) if w is not None})
     windows = []
@@ -75,7 +87,8 @@ def pdnn_claims(scenario: Scenario, s: dict) -> tuple[list[Claim], dict, dict]:
                   linear_rate=linear_rate, settling_time=cfg.settling_time, fine_time=t_fine)
     title = "Theorem 3"
     if not windows:
-        why = "no window was latched in this run" if cfg.enabled else "reshaping disabled"
+        why = ("no window was latched in this run" if cfg.active_kind == "pdnn"
+               else reshaper_skip(scenario, "window"))
         return [not_available(f"theorem3.{n}", f"PDNN {n}", title, why)
                 for n in ("settle", "residual", "rate")], quantities, series
 
@@ -152,9 +165,12 @@ def reshape_claims(scenario: Scenario, s: dict) -> list[Claim]:
     re-derived independently, from the latch until the next latch or the window's end, when
     no bound of (21) is active on the way (otherwise n/a for that window)."""
     cfg = scenario.reshaping
-    if not cfg.enabled:
+    why = reshaper_skip(scenario, "window")
+    if why is not None:
         return [not_available("reshape.window", "reshaped x_d = exact window", "(9)-(27)",
-                              "reshaping disabled")]
+                              why)]
+    if cfg.active_kind != "pdnn":
+        return [fixed_window_claim(scenario, s)]
     t, x_d = s["t"], s["x_d"]
     desired = DesiredTrajectory(scenario.desired_trajectory)
     lo, hi = np.asarray(cfg.lower_bound, float), np.asarray(cfg.upper_bound, float)
@@ -211,9 +227,9 @@ def box_claims(scenario: Scenario, s: dict) -> list[Claim]:
     paper bounds the waypoints (the QP's variables) only, and a Bezier curve through
     feasible control points that move during the window can leave the box between them."""
     cfg = scenario.reshaping
-    if not cfg.enabled:
+    if cfg.active_kind == "none":
         return [not_available("box.x_d", "x_d inside the box (21)", "(21)",
-                              "reshaping disabled")]
+                              reshaper_skip(scenario, "window"))]
     lo, hi = np.asarray(cfg.lower_bound, float), np.asarray(cfg.upper_bound, float)
     x = s["x_d"]
     excess = np.maximum(x - hi[None], lo[None] - x)  # > 0 outside, per axis

@@ -43,8 +43,9 @@ true observer error f̃ = f̂ − f_dis, not the controller's measurable surroga
 
 from drake_exo.blocks.exoskeleton import PlantModel
 from drake_exo.scenario import Scenario
+from drake_exo.verification.applicability import controller_skip
 from drake_exo.verification.barrier import barrier_claims, gain_claims, joint_limit_claims
-from drake_exo.verification.claims import Verification
+from drake_exo.verification.claims import Verification, not_available
 from drake_exo.verification.consistency import consistency_claims
 from drake_exo.verification.impedance import impedance_claims
 from drake_exo.verification.joints import (
@@ -52,14 +53,18 @@ from drake_exo.verification.joints import (
     interaction_claims,
     joint_reference_claims,
 )
-from drake_exo.verification.law_claims import law_claims, prior_claims
+from drake_exo.verification.law_claims import LAW_IDS, PRIOR_IDS, law_claims, prior_claims
 from drake_exo.verification.lyapunov import baseline_lyapunov_claims, lyapunov_claims
-from drake_exo.verification.proofs import proof_claims
+from drake_exo.verification.proofs import PROOF_IDS, proof_claims
 from drake_exo.verification.reference import reference_claims
 from drake_exo.verification.reshaping import box_claims, pdnn_claims, reshape_claims
 from drake_exo.verification.sensor import sensor_claims
 
-__all__ = ["verify"]
+__all__ = ["BLF_CLAIM_IDS", "verify"]
+
+#: The claims that re-derive the BLF adaptive controller (its laws, prior and proof steps):
+#: n/a, with the reason, for any other controller (``applicability.controller_skip``).
+BLF_CLAIM_IDS = (*LAW_IDS, *PRIOR_IDS, *PROOF_IDS)
 
 
 def verify(scenario: Scenario, signals: dict) -> Verification:
@@ -68,22 +73,28 @@ def verify(scenario: Scenario, signals: dict) -> Verification:
     barrier, b = barrier_claims(scenario, signals)
     claims += barrier
     gains = gain_claims(scenario)
+    why = controller_skip(scenario, "gains")
+    if why is not None:  # a user's controller: Theorem 4's gains are the BLF's
+        gains = [not_available(c.id, c.statement, c.equation, why) for c in gains]
     claims += gains
     gains_ok = all(c.status == "pass" for c in gains)
     shared: dict = {}
-    adaptive = getattr(scenario.controller, "kind", "blf_nn") == "blf_nn"
-    if adaptive:
+    why = controller_skip(scenario, "blf")
+    if why is None:
         lyap, quantities, series["lyapunov"] = lyapunov_claims(scenario, signals, gains_ok,
                                                                shared)
-    else:  # a baseline (blocks.baseline_controllers): Theorem 4 is about (45)-(48)
+    else:  # a baseline or a user's controller: Theorem 4 is about (45)-(48)
         lyap, quantities, series["lyapunov"] = baseline_lyapunov_claims(scenario, signals)
         shared["plant"] = PlantModel.of_subject(scenario.subject)
     claims += lyap
-    if adaptive:  # the re-derived laws and the proof's steps are those of (43)-(48)
+    if why is None:  # the re-derived laws and the proof's steps are those of (43)-(48)
         claims += law_claims(scenario, signals, shared["plant"])
         claims += prior_claims(scenario, signals, shared["plant"])
         proof, quantities["proof"] = proof_claims(scenario, signals, shared)
         claims += proof
+    else:
+        claims += [not_available(i, "needs the BLF adaptive controller", "(43)-(68)", why)
+                   for i in BLF_CLAIM_IDS]
     pdnn, quantities["pdnn"], series["pdnn"] = pdnn_claims(scenario, signals)
     claims += pdnn
     claims += reshape_claims(scenario, signals)
