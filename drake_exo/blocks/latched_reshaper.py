@@ -47,6 +47,8 @@ class LatchedWindow:
     t_f: float = -np.inf
     #: f_h(t_i) [N] (F̂_h = 1·f_h, (11)).
     f_h: np.ndarray | None = None
+    #: The segment the window deforms: x_d* plus the frozen pieces at the waypoints (2, N).
+    x_d: np.ndarray | None = None
     #: Control points P (2, N) [m], pinned waypoints 0.
     points: np.ndarray | None = None
     #: Earlier windows' pieces, frozen at a re-latch: (t0, t1, control points (2, N)).
@@ -137,7 +139,8 @@ class LatchedReshaper(ReshaperBase):
             self._stats["windows"] += 1
             self._stats["wall_s"] += time.perf_counter() - start
             return LatchedWindow(active=True, t_i=t, t_f=t + self.setup.config.window,
-                                 f_h=np.array(F_h, dtype=float), points=points, frozen=frozen,
+                                 f_h=np.array(F_h, dtype=float), x_d=x_d, points=points,
+                                 frozen=frozen,
                                  pushing=decision.pushing if onset else False)
         changes = {}
         if onset and decision.pushing != window.pushing:
