@@ -8,9 +8,12 @@ and no reshaping, and every inner-loop controller with the worked example beside
 Reshapers (``reshaping.kind``) on the shipped scenarios, the virtual human among them, and
 ``subject1_tight_box`` (the box (21) at x <= 0.38 m, which the first push reaches), with the
 paper's controller. Per run: human effort ∫‖F_h‖² dt and peak ‖F_h‖ (true force), RMS z1, the
-jerk of x_d and of its deformation x_d − x_d* (∫‖x⃛‖² dt from differences of ẍ_d at the
-sensor's 200 Hz samples, over the intervals without a latch or window end, where ẍ_d
-steps: the steps are reported apart, as the largest ‖Δẍ_d‖), the largest excursion of x_d
+jerk of x_d and of its deformation x_d − x_d* (∫‖x⃛‖² dt from differences of ẍ_d on a fine
+grid, ``replay``: the run's reshaper replayed on the force samples it decided on, 20 kHz
+after each latch and 1 kHz elsewhere; the 200 Hz log misses 87 % of the PDNN's. Over the
+intervals without a latch or window end, where ẍ_d steps: the steps are reported apart, as
+the largest ‖Δẍ_d‖; the part in the first 5 ms after each latch, where the PDNN's network
+rises, as ``rise_jerk``), the largest excursion of x_d
 beyond (21), the largest ‖x_d − x_d*‖ and the time x_d takes to return to x_d* (within
 1 µm) after each push (‖F_h‖ > force_threshold) ends, the windows, the wall time per window
 spent computing them and the simulated time until the deformation is within 2 % of its
@@ -33,9 +36,14 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
 
 from drake_exo.cli import run_guarded
 from drake_exo.config_io import ConfigError
+from drake_exo.diagram import make_reshaper
 from drake_exo.laws.kinematics import WorkspaceError
 from drake_exo.results.folder import StagedFolder
 from drake_exo.scenario import SCENARIOS_DIR, load_scenario, option_override
@@ -54,10 +62,17 @@ VARIANTS = {"subject1_tight_box": (
     "the first push (+10 N in x) reaches it", ["reshaping.upper_bound=[0.38, -0.10]"])}
 #: Returned to x_d*: ‖x_d − x_d*‖ below this [m].
 RETURNED = 1e-6
+#: The replay's sampling [Hz] (``replay_grid``): the PDNN's ∫‖x⃛‖² over a window is within
+#: 0.3 % of its value at 10× these rates (measured on one window), where the 200 Hz log
+#: misses 87 % of it (the network's transient).
+FINE, COARSE, TRANSIENT = 2e4, 1e3, 0.05
+#: The jerk reported apart as ``rise_jerk``: in the first RISE s after a latch [s].
+RISE = 0.005
 #: Plotted metrics: key -> axis label.
 METRICS = {"human_effort": "∫‖F_h‖² dt [N² s]", "peak_force": "peak ‖F_h‖ [N]",
            "rms_z1": "RMS ‖z1‖ [rad]", "jerk": "∫‖x⃛_d‖² dt [m² s⁻⁵]",
            "deformation_jerk": "∫‖x⃛_d − x⃛_d*‖² dt [m² s⁻⁵]",
+           "rise_jerk": "of ∫‖x⃛_d‖² dt, in the 5 ms after latches [m² s⁻⁵]",
            "max_step": "largest ‖Δẍ_d‖ at an event [m/s²]",
            "box_violation": "largest excursion beyond (21) [m]",
            "max_deviation": "max ‖x_d − x_d*‖ [m]", "return_time": "return after a push [s]",
@@ -83,21 +98,66 @@ def push_episodes(t: np.ndarray, pushing: np.ndarray) -> list[tuple[float, float
     return [(float(t[a]), float(t[b])) for a, b in zip(starts, ends, strict=True)]
 
 
-def _jerk(s: dict, desired, events: np.ndarray) -> dict:
-    """∫‖x⃛‖² dt of x_d and of x_d − x_d* over the sensor-rate intervals without an event,
-    and the largest ‖Δẍ‖ of the deformation over those with one (module docstring)."""
-    ts, a = s["t_sensor"], s["desired_sensor"][:, 4:6]
-    a_star = np.array([desired.values(float(t))[2] for t in ts])
-    h = np.diff(ts)
-    lo, hi = ts[:-1] - 1e-9, ts[1:] + 1e-9
-    stepped = np.zeros(len(h), dtype=bool)
-    for e in events:
+def replay(result) -> tuple[np.ndarray, np.ndarray, float]:
+    """The run's reshaper built again (``diagram.make_reshaper``) and fed the force samples
+    it decided on (the sensor's log: the sample taken at t_k is logged at t_k+1, as a sample
+    holds the values before the updates at its instant), sampled on ``replay_grid``: (times
+    (K,), desired (K, 6), max |replayed − logged desired| at the log's own samples). Its
+    outputs depend on time and its state only (the protocol), so the replay is the run's."""
+    sc, s = result.scenario, result.signals
+    builder = DiagramBuilder()
+    reshaper = builder.AddSystem(make_reshaper(sc, result.exo.desired))
+    ts, F = s["t_sensor"], s["F_measured_sensor"]
+    held = F[1:] if sc.reshaping.latch_sample == "current" else F[:-1]
+    breaks = np.append(ts[:len(held)], ts[len(held) - 1] + 1.0)
+    source = builder.AddSystem(TrajectorySource(
+        PiecewisePolynomial.ZeroOrderHold(breaks, np.vstack([held, held[-1:]]).T)))
+    builder.Connect(source.get_output_port(), reshaper.GetInputPort("F_h"))
+    simulator = Simulator(builder.Build())
+    simulator.Initialize()
+    context = reshaper.GetMyContextFromRoot(simulator.get_context())
+    port = reshaper.GetOutputPort("desired")
+    grid = replay_grid(s["t"], np.unique(s["latch_time"][s["latch_time"] >= 0]))
+    out = np.empty((len(grid), 6))
+    for k, t in enumerate(grid):
+        simulator.AdvanceTo(t)
+        out[k] = port.Eval(context)
+    logged = np.searchsorted(grid, s["t"])
+    return grid, out, float(np.max(np.abs(out[logged] - s["desired"])))
+
+
+def replay_grid(t: np.ndarray, latches: np.ndarray) -> np.ndarray:
+    """``FINE`` Hz through ``TRANSIENT`` s after each latch (the PDNN's transient), ``COARSE``
+    Hz elsewhere, and the log's own samples ``t``."""
+    extra = np.unique(np.concatenate(
+        [np.arange(0.0, t[-1], 1.0 / COARSE),
+         *(np.arange(t_i, min(t_i + TRANSIENT, t[-1]), 1.0 / FINE) for t_i in latches)]))
+    extra = extra[np.concatenate([[True], np.diff(extra) > 1e-9])]
+    near = np.clip(np.searchsorted(t, extra), 1, len(t) - 1)
+    apart = np.minimum(np.abs(t[near] - extra), np.abs(t[near - 1] - extra)) > 1e-9
+    return np.unique(np.concatenate([t, extra[apart]]))  # the log's own times exactly
+
+
+def jerk(times: np.ndarray, acc: np.ndarray, acc_star: np.ndarray, latches: np.ndarray,
+         ends: np.ndarray) -> dict:
+    """∫‖x⃛_d‖² dt (``jerk``) and the part of it in the ``RISE`` s after each latch
+    (``rise_jerk``) from differences of ẍ_d (``acc``, (K, 2) at ``times``) over the
+    intervals without an event (a latch or a window end: ẍ_d steps there); the same for
+    the deformation (``acc − acc_star``); the largest ‖Δẍ‖ of the deformation over the
+    intervals with one (``max_step``)."""
+    h = np.diff(times)
+    lo, hi = times[:-1] - 1e-9, times[1:] + 1e-9
+    stepped, rise = np.zeros(len(h), dtype=bool), np.zeros(len(h), dtype=bool)
+    for e in np.concatenate([latches, ends]):
         stepped |= (lo <= e) & (e <= hi)
+    for t_i in latches:
+        rise |= (times[:-1] >= t_i - 1e-9) & (times[1:] <= t_i + RISE + 1e-9)
     out = {}
-    for key, acc in (("jerk", a), ("deformation_jerk", a - a_star)):
-        rate = np.diff(acc, axis=0) / h[:, None]
-        out[key] = float(np.sum(np.sum(rate**2, axis=1)[~stepped] * h[~stepped]))
-    steps = np.linalg.norm(np.diff(a - a_star, axis=0), axis=1)[stepped]
+    for key, a in (("", acc), ("deformation_", acc - acc_star)):
+        power = np.sum((np.diff(a, axis=0) / h[:, None]) ** 2, axis=1) * h
+        out[f"{key}jerk"] = float(np.sum(power[~stepped]))
+        out[f"{key}rise_jerk"] = float(np.sum(power[~stepped & rise]))
+    steps = np.linalg.norm(np.diff(acc - acc_star, axis=0), axis=1)[stepped]
     out["max_step"] = float(steps.max()) if steps.size else 0.0
     return out
 
@@ -111,7 +171,13 @@ def metrics(result) -> dict:
     deviation = np.linalg.norm(s["x_d"] - desired.sample(t), axis=1)
     lo, hi = np.asarray(cfg.lower_bound), np.asarray(cfg.upper_bound)
     latches = np.unique(s["latch_time"][s["latch_time"] >= 0])
-    events = np.concatenate([latches, latches + cfg.window])
+    times, replayed, replay_error = replay(result)
+    acc_star = np.array([desired.values(float(t))[2] for t in times])
+    source = "replay"
+    if not replay_error <= 1e-9:  # not reproduced: the sensor-rate log (coarse)
+        times, acc_star = s["t_sensor"], np.array([desired.values(float(t))[2]
+                                                   for t in s["t_sensor"]])
+        replayed, source = s["desired_sensor"], "log"
     episodes = push_episodes(t, force > cfg.force_threshold)
     returns = []
     for j, (_, end) in enumerate(episodes):
@@ -136,7 +202,8 @@ def metrics(result) -> dict:
         human_effort=float(np.trapezoid(force**2, t)), peak_force=float(force.max()),
         rms_z1=float(np.sqrt(np.mean(np.sum(z1**2, axis=1)))),
         rms_error=np.sqrt(np.mean(z1**2, axis=0)).tolist(),
-        **_jerk(s, desired, events),
+        **jerk(times, replayed[:, 4:6], acc_star, latches, latches + cfg.window),
+        jerk_source=source, replay_error=replay_error,
         box_violation=float(max(0.0, np.max(np.maximum(s["x_d"] - hi, lo - s["x_d"])))),
         max_deviation=float(deviation.max()),
         rms_deviation=float(np.sqrt(np.mean(deviation**2))),
@@ -167,9 +234,9 @@ def _fmt(value, spec: str) -> str:
 def to_markdown(rows: list[dict], note: str) -> str:
     lines = ["# Reshapers", "", note, ""]
     head = ("| reshaper | ∫‖F_h‖² [N² s] | peak ‖F_h‖ [N] | RMS z1 [rad] sh / el | "
-            "∫‖x⃛_d‖² [m²/s⁵] | deformation ∫‖x⃛‖² | max ‖Δẍ_d‖ [m/s²] | beyond (21) [mm] | "
-            "max ‖x_d − x_d*‖ [mm] | return [s] | windows | ms / window | 2 % after [s] | "
-            "wall [s] |")
+            "∫‖x⃛_d‖² [m²/s⁵] | of it, 5 ms after latches | max ‖Δẍ_d‖ [m/s²] | "
+            "beyond (21) [mm] | max ‖x_d − x_d*‖ [mm] | return [s] | windows | ms / window | "
+            "2 % after [s] | wall [s] |")
     for name in dict.fromkeys(r["scenario"] for r in rows):
         text = VARIANTS[name][0] if name in VARIANTS else f"models/scenarios/{name}.yaml"
         lines += [f"## {name}", "", text, "", head, "|" + "---|" * 14]
@@ -180,7 +247,7 @@ def to_markdown(rows: list[dict], note: str) -> str:
             lines.append(
                 f"| {r['reshaper']} | {r['human_effort']:.1f} | {r['peak_force']:.2f} | "
                 f"{r['rms_error'][0]:.4f} / {r['rms_error'][1]:.4f} | {r['jerk']:.4g} | "
-                f"{r['deformation_jerk']:.4g} | {r['max_step']:.3f} | "
+                f"{r['rise_jerk']:.4g} | {r['max_step']:.3f} | "
                 f"{1e3 * r['box_violation']:.2f} | {1e3 * r['max_deviation']:.2f} | "
                 f"{_fmt(r['return_time'], '.2f')} | {_fmt(r['windows'], 'd')} | "
                 f"{_fmt(r['ms_per_window'], '.2f')} | {_fmt(r['settle_time'], '.2f')} | "

@@ -78,9 +78,13 @@ def test_metrics_follow_from_the_formulas(comparison):
         assert rows[kind]["max_deviation"] == pytest.approx(peak, rel=1e-9), kind
     # the jerk of a fixed deformation: ∫‖B'''P‖² over the window's smooth part (Simpson)
     curve = BezierCurve(t_i, t_i + T, np.outer(force, shapes["exact_qp"]))
-    grid = np.linspace(t_i + 0.005, 0.8, 2001)
+    grid = np.linspace(t_i, 0.8, 2001)
     jerk = np.array([np.sum(curve.EvalDerivative(t, 3) ** 2) for t in grid])
     h = grid[1] - grid[0]
     exact = h / 3 * (jerk[0] + jerk[-1] + 4 * jerk[1:-1:2].sum() + 2 * jerk[2:-1:2].sum())
-    assert rows["exact_qp"]["deformation_jerk"] == pytest.approx(exact, rel=1e-2)
+    assert rows["exact_qp"]["deformation_jerk"] == pytest.approx(exact, rel=1e-3)
+    # the replay reproduces each run's logged reference; the PDNN's rise is its own jerk
+    assert all(r["jerk_source"] == "replay" and r["replay_error"] <= 1e-12
+               for r in rows.values())
+    assert rows["pdnn"]["rise_jerk"] > 10 * rows["exact_qp"]["rise_jerk"]
     assert rows["exact_qp"]["settle_time"] == 0.0 and rows["pdnn"]["settle_time"] > 0.0
