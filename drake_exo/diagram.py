@@ -9,12 +9,20 @@ One flat diagram of leaf systems, grouped by the paper's block diagram (``BLOCKS
 * ``human``: the force source (scripted, virtual human or replay) and the force sensor; the
   true force acts on the plant, the measured one is all the controller and the reshaper see.
 * ``outer_loop``: the outer-loop decision of Fig. 2 — trajectory reshaper (QP (19)-(21) by
-  the LVI-PDNN (27)), impedance model (8), task-to-joint inverse kinematics.
+  the LVI-PDNN (27), or the one ``reshaping.kind`` selects: ``make_reshaper``), impedance
+  model (8), task-to-joint inverse kinematics.
 * ``inner_loop``: the inner-loop control — τ_e = Jᵀ F_measured, the BLF adaptive controller
-  (43)-(48) and the actuators' torque saturation.
+  (43)-(48) (or the one ``controller.kind`` selects: ``make_controller``) and the
+  actuators' torque saturation.
+
 * ``exoskeleton``: the continuous MultibodyPlant (1) with the handle force, −f_dis and the
   mechanical stops at the joint limits (``exoskeleton.JointStops``) applied.
 * ``disturbance``: f_dis of (1).
+
+A kind may name a user's class (``blocks.plugins``): it is constructed and checked against
+its block's protocol (``blocks.controller_protocol``, ``blocks.reshaper_protocol``) here,
+before any simulation; the outputs the protocol makes optional are filled in (the tracking
+diagnostics, constant window outputs) so every run logs the same signals.
 
 The blocks are not nested subdiagrams: every level of nesting costs the integrator at each
 step (its continuous state becomes a vector of vectors; README, "Performance"). The grouping
