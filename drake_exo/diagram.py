@@ -14,7 +14,6 @@ One flat diagram of leaf systems, grouped by the paper's block diagram (``BLOCKS
 * ``inner_loop``: the inner-loop control — τ_e = Jᵀ F_measured, the BLF adaptive controller
   (43)-(48) (or the one ``controller.kind`` selects: ``make_controller``) and the
   actuators' torque saturation.
-
 * ``exoskeleton``: the continuous MultibodyPlant (1) with the handle force, −f_dis and the
   mechanical stops at the joint limits (``exoskeleton.JointStops``) applied.
 * ``disturbance``: f_dis of (1).
