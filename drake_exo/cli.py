@@ -1,4 +1,5 @@
-"""The ``drake-exo`` command: simulate, render the diagram, verify, replay, list scenarios.
+"""The ``drake-exo`` command: simulate, render the diagram, verify, replay, list scenarios,
+and interact (a live session in the browser).
 
 The subcommands import what they run when they run (``--help`` and ``--version`` stay fast:
 the blocks load scipy and compiled kernels, a few seconds).
@@ -15,7 +16,7 @@ from pathlib import Path
 from pydrake.systems.analysis import GetIntegrationSchemes
 
 from drake_exo import __version__
-from drake_exo.config_io import COMMAND_LINE, ConfigError
+from drake_exo.config_io import ConfigError
 from drake_exo.laws.kinematics import WorkspaceError
 from drake_exo.resources import SCENARIOS_DIR
 
@@ -82,16 +83,15 @@ def _simulate(args) -> int:
     return 0
 
 
-def _output_file(text: str, suffixes: tuple[str, ...], what: str) -> Path:
-    """The ``--out`` FILE of a command that writes one file: not empty, one of ``suffixes``
-    (which picks the format), not a folder. Raises ConfigError naming --out."""
-    names = " or ".join(f"FILE{suffix}" for suffix in suffixes)
-    out = Path(text)
-    if text.strip() == "" or out.suffix not in suffixes:
-        raise ConfigError(COMMAND_LINE, "--out", f"{text!r}: {what} is written as {names}")
-    if out.is_dir():
-        raise ConfigError(COMMAND_LINE, "--out", f"{out} is a folder; name a {names}")
-    return out
+def _output_file(text: str, suffixes: tuple[str, ...], what: str, kind: str,
+                 overwrite: bool) -> Path:
+    """The ``--out`` FILE of a command that writes one file (``results.folder``'s rules for
+    files: one of ``suffixes``, which picks the format; not a folder; an existing file only
+    if it is an earlier output of ours or with ``overwrite``). Raises ConfigError naming
+    --out."""
+    from drake_exo.results.folder import check_output_file  # lazy: keeps --help fast
+
+    return check_output_file(text, kind, suffixes, overwrite=overwrite, what=what)
 
 
 def _diagram(args) -> int:
@@ -99,9 +99,11 @@ def _diagram(args) -> int:
     from drake_exo.results.rendering import render_diagram  # lazy: keeps --help fast
     from drake_exo.scenario import load_scenario  # lazy: keeps --help fast
 
-    out = _output_file(args.out, (".svg", ".png"), "the diagram (the suffix picks the format)")
+    _output_file(args.out, (".svg", ".png"), "the diagram (the suffix picks the format)",
+                 "diagram", args.overwrite)
     scenario = load_scenario(args.scenario, args.overrides)
-    path = render_diagram(build_diagram(scenario).diagram, out, args.depth)
+    path = render_diagram(build_diagram(scenario).diagram, args.out, args.depth,
+                          overwrite=args.overwrite)
     print(f"diagram written to {path}", file=sys.stderr)
     return 0
 
@@ -115,11 +117,20 @@ def _verify(args) -> int:
 def _replay(args) -> int:
     from drake_exo.results.replay import replay_results  # lazy: keeps --help fast
 
-    out = _output_file(args.out, (".html",), "the replay")
-    path = replay_results(args.results, out, force_scale=args.force_scale,
+    _output_file(args.out, (".html",), "the replay", "replay", args.overwrite)
+    path = replay_results(args.results, args.out, args.overwrite, force_scale=args.force_scale,
                           frame_rate=args.frame_rate)
     print(f"replay written to {path}", file=sys.stderr)
     return 0
+
+
+def _interact(args) -> int:
+    from drake_exo.live.command import InteractOptions, interact  # lazy: keeps --help fast
+
+    return interact(InteractOptions(
+        scenario=args.scenario, overrides=args.overrides, out=args.out,
+        overwrite=args.overwrite, port=args.port, duration=args.duration,
+        realtime_rate=args.realtime_rate, wait=not args.no_wait, figures=not args.no_figures))
 
 
 def _list(args) -> int:
@@ -172,6 +183,8 @@ def make_parser() -> argparse.ArgumentParser:
     dia = commands.add_parser("diagram", help="render the diagram with Graphviz")
     _add_scenario_arguments(dia)
     dia.add_argument("--out", required=True, help="FILE.svg or FILE.png")
+    dia.add_argument("--overwrite", action="store_true",
+                     help="replace --out even if it is not an earlier diagram of drake-exo")
     dia.add_argument("--depth", type=int, default=2, choices=(1, 2),
                      help="1: top-level blocks only; 2: one level deeper (default)")
     dia.set_defaults(run=_diagram)
@@ -191,12 +204,39 @@ def make_parser() -> argparse.ArgumentParser:
     rep = commands.add_parser(
         "replay", help="write a standalone HTML 3D replay (Meshcat) of a results folder")
     rep.add_argument("results", type=Path, help="a folder written by 'drake-exo simulate'")
-    rep.add_argument("--out", required=True, help="the FILE.html to write")
+    rep.add_argument("--out", required=True,
+                     help="the FILE.html to write (an existing file only if it is an "
+                          "earlier replay of drake-exo, or with --overwrite)")
+    rep.add_argument("--overwrite", action="store_true",
+                     help="replace --out even if it is not an earlier replay of drake-exo")
     rep.add_argument("--force-scale", type=float, default=0.02,
                      help="length of the F_h arrow per newton [m/N] (default 0.02)")
     rep.add_argument("--frame-rate", type=float, default=50.0,
                      help="recorded frames per simulated second (default 50)")
     rep.set_defaults(run=_replay)
+
+    live = commands.add_parser(
+        "interact", help="push the exoskeleton yourself: a live session in the browser "
+                         "(Meshcat), saved as a results folder on quit")
+    _add_scenario_arguments(live)
+    live.add_argument("--out", default=None,
+                      help="results folder written when the session ends (default: "
+                           "results/live-DATE-TIME); rules as for simulate --out")
+    live.add_argument("--overwrite", action="store_true",
+                      help="replace OUT if it is an earlier drake-exo results folder")
+    live.add_argument("--port", type=int, default=None,
+                      help="Meshcat's port on localhost (default: the first free one from "
+                           "7000)")
+    live.add_argument("--duration", default=None, type=float,
+                      help="longest simulated time [s] (stands for --set duration=T); the "
+                           "session also ends at Quit, Ctrl-C or SIGTERM, saving what ran")
+    live.add_argument("--realtime-rate", type=float, default=1.0,
+                      help="simulated seconds per wall-clock second (default 1; 0: as fast "
+                           "as it goes); the status shows the rate achieved")
+    live.add_argument("--no-wait", action="store_true",
+                      help="start at once instead of when a browser connects")
+    live.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    live.set_defaults(run=_interact)
 
     lst = commands.add_parser("list", help="list the shipped scenarios")
     lst.set_defaults(run=_list)

@@ -3,7 +3,7 @@ never in a circle.
 
 Layers, bottom up (README, "Layout"): the base (``config_io``, ``resources``, the package
 itself) ← ``laws`` ← ``blocks`` ← ``scenario`` ← ``diagram`` ← ``simulation`` ← ``results``
-← ``verification`` ← ``campaign`` ← ``cli``. A module may import its own layer or a lower
+← ``verification`` ← ``campaign``, ``live`` ← ``cli``. A module may import its own layer or a lower
 one, and the import graph has no cycle. Imports under ``if TYPE_CHECKING:`` (annotations
 only, never executed) are not imports. An import inside a function must say why on its line
 (``# lazy: ...``): the only reasons are keeping ``--help`` fast and an optional dependency.
@@ -20,7 +20,7 @@ PACKAGE_ROOT = Path(__file__).resolve().parents[1] / "drake_exo"
 #: Layer of each top-level name of the package (a subpackage or a module).
 LAYERS = {"": 0, "config_io": 0, "resources": 0, "models": 0,
           "laws": 1, "blocks": 2, "scenario": 3, "diagram": 4, "simulation": 5,
-          "results": 6, "verification": 7, "campaign": 8, "cli": 9, "__main__": 9}
+          "results": 6, "verification": 7, "campaign": 8, "live": 8, "cli": 9, "__main__": 9}
 
 
 @dataclasses.dataclass(frozen=True)

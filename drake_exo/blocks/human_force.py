@@ -7,6 +7,7 @@ Three sources, one output port ``F_h`` (2) each, the force the human applies *to
 - ``VirtualHuman``: an arm impedance pulling the handle toward an intended path
   x_int(t) = x_d*(t) + offset during chosen intervals, so the force answers the robot's motion.
 - ``ReplayedHumanForce``: a recorded CSV (columns time, F_x, F_y), linearly interpolated.
+- ``LiveHumanForce`` (``live_force.py``): a person at a browser (``drake-exo interact``).
 
 ``AddHumanForce`` adds the configured source and the force sensor (``force_sensor.py``) to a
 builder: the true force goes to the plant, the measured one to the controller and reshaper.
@@ -30,7 +31,14 @@ from pydrake.systems.framework import (
 from pydrake.systems.primitives import ConstantVectorSource
 
 from drake_exo.blocks.force_sensor import ForceSensor, ForceSensorConfig
-from drake_exo.config_io import ConfigError, check_nonnegative, check_positive, read_text
+from drake_exo.blocks.live_force import LiveForceConfig, LiveHumanForce
+from drake_exo.config_io import (
+    ConfigError,
+    check_input_file,
+    check_nonnegative,
+    check_positive,
+    read_text,
+)
 from drake_exo.laws.desired_trajectory import DesiredTrajectory
 from drake_exo.laws.kinematics import ArmKinematics
 from drake_exo.laws.law_set import PAPER_LAWS, Laws
@@ -42,7 +50,11 @@ __all__ = ["CSV_COLUMNS", "KINDS", "AddHumanForce", "ForcePulse", "HumanForceBlo
            "resolve_csv", "smoothstep"]
 
 #: Values of ``HumanForceConfig.kind``.
-KINDS = ("none", "pulses", "virtual_human", "csv")
+KINDS = ("none", "pulses", "virtual_human", "csv", "live")
+#: Most pulses a scenario may script: every evaluation of F_h sums all of them in Python.
+MAX_PULSES = 1000
+#: Largest force recording read [bytes]: about 5 million samples at 20 bytes a line.
+MAX_CSV_BYTES = 100 << 20
 
 
 def smoothstep(u: float) -> float:
@@ -266,7 +278,7 @@ def load_force_record(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
             fewer than 2 samples).
     """
     source = str(path)
-    text = read_text(path)  # UTF-8; a byte-order mark before the header is dropped
+    text = read_text(path, max_bytes=MAX_CSV_BYTES)  # UTF-8; a byte-order mark is dropped
     rows = [(n, row) for n, row in enumerate(csv.reader(io.StringIO(text, newline="")), start=1)
             if any(cell.strip() for cell in row)]
     if not rows:
@@ -354,8 +366,9 @@ class HumanForceConfig:
     """Scenario section ``human_force``.
 
     ``kind`` picks the source: "none" (F_h = 0), "pulses" (``pulses``), "virtual_human"
-    (``virtual_human``) or "csv" (``csv_file``: ``package://drake_exo/...``, absolute, or
-    relative to the scenario file). ``sensor`` models the force sensor in every case.
+    (``virtual_human``), "csv" (``csv_file``: ``package://drake_exo/...``, absolute, or
+    relative to the scenario file) or "live" (``live``: the user of ``drake-exo interact``).
+    ``sensor`` models the force sensor in every case.
     """
 
     kind: str = "pulses"
@@ -364,15 +377,20 @@ class HumanForceConfig:
     csv_file: str = ""
     #: Force outside the recorded span: "zero" or "hold" (first/last sample).
     csv_outside: str = "zero"
+    live: LiveForceConfig = dataclasses.field(default_factory=LiveForceConfig)
     sensor: ForceSensorConfig = dataclasses.field(default_factory=ForceSensorConfig)
 
     def validate(self, source: str) -> None:
         if self.kind not in KINDS:
             raise ConfigError(source, "human_force.kind",
                               f"must be one of {', '.join(KINDS)}; got {self.kind!r}")
+        if len(self.pulses) > MAX_PULSES:
+            raise ConfigError(source, "human_force.pulses",
+                              f"holds {len(self.pulses):,} pulses; at most {MAX_PULSES:,}")
         for i, pulse in enumerate(self.pulses):
             pulse.validate(source, f"human_force.pulses[{i}]")
         self.virtual_human.validate(source)
+        self.live.validate(source)
         self.sensor.validate(source)
         if self.csv_outside not in ("zero", "hold"):
             raise ConfigError(source, "human_force.csv_outside",
@@ -382,8 +400,7 @@ class HumanForceConfig:
                 raise ConfigError(source, "human_force.csv_file",
                                   "kind is 'csv' but no csv_file is given")
             path = resolve_csv(self.csv_file, source)
-            if not path.is_file():
-                raise ConfigError(source, "human_force.csv_file", f"no such file: {path}")
+            check_input_file(path, source, "human_force.csv_file", MAX_CSV_BYTES, "CSV file")
             load_force_record(path)
 
 
@@ -423,6 +440,8 @@ def AddHumanForce(builder: DiagramBuilder, config: HumanForceConfig,
         system = ScriptedHumanForce(config.pulses)
     elif config.kind == "virtual_human":
         system = VirtualHuman(config.virtual_human, desired, kinematics)
+    elif config.kind == "live":
+        system = LiveHumanForce(config.live)
     else:
         system = ReplayedHumanForce(resolve_csv(config.csv_file, scenario_file),
                                     config.csv_outside)
