@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_exo.blocks.controller_config import DIAGNOSTICS, ControllerConfig
+from drake_exo.blocks.controller_config import CONTROLLER_KINDS, DIAGNOSTICS, ControllerConfig
 from drake_exo.config_io import (
     ConfigError,
     check_finite,
@@ -208,8 +208,12 @@ _CLAIMED_GAINS = ("k_d", "K1", "K2", "Kr", "K_d", "Gamma_D", "Gamma_C", "Gamma_G
 
 def _check_state_width(scenario: Scenario, signals: dict, source: str) -> None:
     """The logged adaptive state has the width the scenario's controller gives it: the
-    layout of ``laws.controller_parameters`` (blf_nn, blf_fixed), none for the PD laws."""
+    layout of ``laws.controller_parameters`` (blf_nn, blf_fixed), none for the PD laws. A
+    user's controller (a ``"module:Class"`` kind) gives its state any width (README,
+    "Extending"): the file alone says it, and the class is not imported to read a folder."""
     config = scenario.controller
+    if config.kind not in CONTROLLER_KINDS:
+        return
     if config.kind in ("blf_nn", "blf_fixed"):
         geometry = scenario.subject.validate(scenario.source)
         width = controller_layout(config, geometry).num_states
