@@ -7,13 +7,13 @@ and no reshaping, and every inner-loop controller with the worked example beside
 
 Reshapers (``reshaping.kind``) on the shipped scenarios, the virtual human among them, and
 ``subject1_tight_box`` (the box (21) at x <= 0.38 m, which the first push reaches), with the
-paper's controller. Per run: human effort ∫‖F_h‖² dt and peak ‖F_h‖ (true force), RMS z1, the
-jerk of x_d and of its deformation x_d − x_d* (∫‖x⃛‖² dt from differences of ẍ_d on a fine
-grid, ``replay``: the run's reshaper replayed on the force samples it decided on, 20 kHz
-after each latch and 1 kHz elsewhere; the 200 Hz log misses 87 % of the PDNN's. Over the
-intervals without a latch or window end, where ẍ_d steps: the steps are reported apart, as
-the largest ‖Δẍ_d‖; the part in the first 5 ms after each latch, where the PDNN's network
-rises, as ``rise_jerk``), the largest excursion of x_d
+paper's controller. Per run: human effort ∫‖F_h‖² dt and peak ‖F_h‖ (true force), RMS z1,
+the peak applied |τ|, the jerk of x_d and of its deformation x_d − x_d* (∫‖x⃛‖² dt from
+differences of ẍ_d on a fine grid, ``replay``: the run's reshaper replayed on the force
+samples it decided on, 20 kHz after each latch and 1 kHz elsewhere; the 200 Hz log misses
+87 % of the PDNN's. Over the intervals without a latch or window end, where ẍ_d steps: the
+steps are reported apart, as the largest ‖Δẍ_d‖; the part in the first 5 ms after each
+latch, where the PDNN's network rises, as ``rise_jerk``), the largest excursion of x_d
 beyond (21), the largest ‖x_d − x_d*‖ and the time x_d takes to return to x_d* (within
 1 µm) after each push (‖F_h‖ > force_threshold) ends, the windows, the wall time per window
 spent computing them and the simulated time until the deformation is within 2 % of its
@@ -25,13 +25,16 @@ table, with reshaping on and off, on its scenarios (default: subject 1 and its t
 variants, 6 s).
 
 Writes DIR/reshapers.json, DIR/reshapers.md, DIR/figures/<metric>.png (a panel per scenario,
-a bar per reshaper) and DIR/controllers/{baselines.json, baselines.md, figures/}.
+a bar per reshaper) and DIR/controllers/{baselines.json, baselines.md, figures/}. DIR follows
+the rules of every ``--out`` (``drake_exo.results.folder``): a new or empty folder, or an
+earlier reshaper comparison with ``--overwrite``; it is staged and appears only when the
+comparison is complete. Bad options, scenarios and ``--set`` values exit 2 before any run
+(``drake_exo.cli.run_guarded``).
 """
 
 import argparse
 import importlib.util
 import json
-import math
 import sys
 from pathlib import Path
 
@@ -42,11 +45,11 @@ from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_exo.cli import run_guarded
-from drake_exo.config_io import ConfigError
+from drake_exo.config_io import COMMAND_LINE, ConfigError, check_positive
 from drake_exo.diagram import make_reshaper
 from drake_exo.laws.kinematics import WorkspaceError
 from drake_exo.results.folder import StagedFolder
-from drake_exo.scenario import SCENARIOS_DIR, load_scenario, option_override
+from drake_exo.scenario import MAX_DURATION, SCENARIOS_DIR, load_scenario, option_override
 from drake_exo.simulation import simulate
 
 HERE = Path(__file__).resolve().parent
@@ -70,7 +73,8 @@ FINE, COARSE, TRANSIENT = 2e4, 1e3, 0.05
 RISE = 0.005
 #: Plotted metrics: key -> axis label.
 METRICS = {"human_effort": "∫‖F_h‖² dt [N² s]", "peak_force": "peak ‖F_h‖ [N]",
-           "rms_z1": "RMS ‖z1‖ [rad]", "jerk": "∫‖x⃛_d‖² dt [m² s⁻⁵]",
+           "rms_z1": "RMS ‖z1‖ [rad]", "peak_torque": "peak |τ| [N m]",
+           "jerk": "∫‖x⃛_d‖² dt [m² s⁻⁵]",
            "deformation_jerk": "∫‖x⃛_d − x⃛_d*‖² dt [m² s⁻⁵]",
            "rise_jerk": "of ∫‖x⃛_d‖² dt, in the 5 ms after latches [m² s⁻⁵]",
            "max_step": "largest ‖Δẍ_d‖ at an event [m/s²]",
@@ -202,6 +206,7 @@ def metrics(result) -> dict:
         human_effort=float(np.trapezoid(force**2, t)), peak_force=float(force.max()),
         rms_z1=float(np.sqrt(np.mean(np.sum(z1**2, axis=1)))),
         rms_error=np.sqrt(np.mean(z1**2, axis=0)).tolist(),
+        peak_torque=float(np.max(np.abs(s["tau"]))),
         **jerk(times, replayed[:, 4:6], acc_star, latches, latches + cfg.window),
         jerk_source=source, replay_error=replay_error,
         box_violation=float(max(0.0, np.max(np.maximum(s["x_d"] - hi, lo - s["x_d"])))),
@@ -234,19 +239,21 @@ def _fmt(value, spec: str) -> str:
 def to_markdown(rows: list[dict], note: str) -> str:
     lines = ["# Reshapers", "", note, ""]
     head = ("| reshaper | ∫‖F_h‖² [N² s] | peak ‖F_h‖ [N] | RMS z1 [rad] sh / el | "
+            "peak abs τ [N m] | "
             "∫‖x⃛_d‖² [m²/s⁵] | of it, 5 ms after latches | max ‖Δẍ_d‖ [m/s²] | "
             "beyond (21) [mm] | max ‖x_d − x_d*‖ [mm] | return [s] | windows | ms / window | "
             "2 % after [s] | wall [s] |")
     for name in dict.fromkeys(r["scenario"] for r in rows):
         text = VARIANTS[name][0] if name in VARIANTS else f"models/scenarios/{name}.yaml"
-        lines += [f"## {name}", "", text, "", head, "|" + "---|" * 14]
+        lines += [f"## {name}", "", text, "", head, "|" + "---|" * 15]
         for r in (r for r in rows if r["scenario"] == name):
             if r["status"] != "ok":
-                lines.append(f"| {r['reshaper']} | failed: {r['message']} |" + " |" * 13)
+                lines.append(f"| {r['reshaper']} | failed: {r['message']} |" + " |" * 14)
                 continue
             lines.append(
                 f"| {r['reshaper']} | {r['human_effort']:.1f} | {r['peak_force']:.2f} | "
-                f"{r['rms_error'][0]:.4f} / {r['rms_error'][1]:.4f} | {r['jerk']:.4g} | "
+                f"{r['rms_error'][0]:.4f} / {r['rms_error'][1]:.4f} | {r['peak_torque']:.2f} | "
+                f"{r['jerk']:.4g} | "
                 f"{r['rise_jerk']:.4g} | {r['max_step']:.3f} | "
                 f"{1e3 * r['box_violation']:.2f} | {1e3 * r['max_deviation']:.2f} | "
                 f"{_fmt(r['return_time'], '.2f')} | {_fmt(r['windows'], 'd')} | "
@@ -301,20 +308,25 @@ def controller_rows(names: list[str], kinds: list[str], duration: float) -> list
     return rows
 
 
-def _names(text: str | None, allowed: list[str], what: str) -> list[str]:
+def _names(text: str | None, allowed: list[str], what: str, empty: bool = False) -> list[str]:
+    """The comma-separated names of ``--what`` (all of ``allowed`` when not given; none only
+    when ``empty`` allows it)."""
     if text is None:
         return list(allowed)
     names = [n.strip() for n in text.split(",") if n.strip()]
     unknown = [n for n in names if n not in allowed]
-    if unknown:
-        raise ConfigError(f"--{what}", what, f"unknown {unknown}; known: {', '.join(allowed)}")
+    if unknown or not (names or empty):
+        raise ConfigError(COMMAND_LINE, f"--{what}", f"unknown {unknown or text!r}; known: "
+                          f"{', '.join(allowed)}")
     return names
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", required=True, help="output folder")
-    parser.add_argument("--overwrite", action="store_true")
+    parser.add_argument("--out", required=True, help="output folder (a new one, or an "
+                        "earlier reshaper comparison with --overwrite)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace --out if it is an earlier reshaper comparison")
     parser.add_argument("--duration", type=float, default=None,
                         help="simulated time per reshaper run [s] (default: each scenario's)")
     parser.add_argument("--scenarios", default=None, help="comma-separated subset of the "
@@ -333,14 +345,17 @@ def main(argv: list[str] | None = None) -> int:
         names = _names(args.scenarios, shipped_scenarios() + list(VARIANTS), "scenarios")
         kinds = _names(args.reshapers, list(RESHAPERS), "reshapers")
         controllers = _names(args.controllers, [*baselines.CONTROLLER_KINDS, "example"],
-                             "controllers")
+                             "controllers", empty=True)
         places = _names(args.controller_scenarios, baselines.shipped_scenarios()
                         + list(baselines.VARIANTS), "controller-scenarios")
-        for value in (args.duration, args.controller_duration):
-            if value is not None and not (math.isfinite(value) and value > 0):
-                raise ConfigError("--duration", "duration", f"needs > 0, got {value}")
+        for option, value in (("--duration", args.duration),
+                              ("--controller-duration", args.controller_duration)):
+            if value is not None:
+                check_positive(COMMAND_LINE, option, value, maximum=MAX_DURATION, unit=" s")
         for name in names:  # bad scenarios and overrides fail before any simulation
             make_scenario(name, kinds[0], args.duration, args.overrides)
+        for name in places if controllers else ():
+            baselines.make_scenario(name, "pd_gravity", True, args.controller_duration)
         folder = StagedFolder(args.out, "reshaper_comparison", args.overwrite)
         try:
             _run_all(names, kinds, args, controllers, places, folder.path)
@@ -367,9 +382,9 @@ def _run_all(names, kinds, args, controllers, places, out: Path) -> None:
             + (f"the scenario's, overrides {args.overrides}." if args.overrides
                else "blf_nn (the paper's)."))
     plot(rows, out / "figures")
-    (out / "reshapers.json").write_text(json.dumps(dict(note=note, rows=rows), indent=1,
-                                                   allow_nan=False))
-    (out / "reshapers.md").write_text(to_markdown(rows, note))
+    baselines._write_text(out / "reshapers.json", json.dumps(dict(note=note, rows=rows),
+                                                             indent=1, allow_nan=False))
+    baselines._write_text(out / "reshapers.md", to_markdown(rows, note))
     if controllers:
         crows = controller_rows(places, controllers, args.controller_duration)
         folder = out / "controllers"
@@ -377,9 +392,9 @@ def _run_all(names, kinds, args, controllers, places, out: Path) -> None:
         text = (f"Horizon: {args.controller_duration:g} s per run. example = "
                 "analysis/examples/custom_controller.py:PDIntegralGravity.")
         baselines.plot(crows, folder / "figures")
-        (folder / "baselines.json").write_text(json.dumps(dict(note=text, rows=crows),
-                                                          indent=1, allow_nan=False))
-        (folder / "baselines.md").write_text(baselines.to_markdown(crows, text))
+        baselines._write_text(folder / "baselines.json", json.dumps(
+            dict(note=text, rows=crows), indent=1, allow_nan=False))
+        baselines._write_text(folder / "baselines.md", baselines.to_markdown(crows, text))
 
 
 if __name__ == "__main__":

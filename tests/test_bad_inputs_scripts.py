@@ -68,6 +68,8 @@ WRITERS = {
     "mutation_study": ["--only", "flip_45", "--duration", "0.05"],
     "pdnn_convergence": [],
     "reproduce_figures": ["--duration", "0.05"],
+    "reshaper_comparison": ["--scenarios", "subject1", "--reshapers", "none", "--duration",
+                            "0.05", "--controllers", ""],
     "stress_campaign": ["--runs", "1"],
 }
 
@@ -136,6 +138,17 @@ CASES = [
     ("baselines-scenario-unknown", lambda b, r: ("baselines", ["--out", "n", "--scenarios",
                                                                "subject9"]), 2,
      ["--scenarios", "subject9"]),
+    # reshaper_comparison (issue 22)
+    ("reshapers-unknown", lambda b, r: ("reshaper_comparison", ["--out", "n", "--reshapers",
+                                                                "qp"]), 2,
+     ["--reshapers", "'qp'", "known: pdnn, exact_qp"]),
+    ("reshapers-controller-duration-inf", lambda b, r: (
+        "reshaper_comparison", ["--out", "n", "--controller-duration", "inf"]), 2,
+     ["--controller-duration", "finite"]),
+    ("reshapers-set-unknown-controller-kind", lambda b, r: (
+        "reshaper_comparison", ["--out", "n", "--scenarios", "subject1", "--set",
+                                "controller.kind=nosuch"]), 2,
+     ["--set controller.kind=nosuch", "'controller.kind'", "unknown kind 'nosuch'"]),
     # campaigns: where they run
     ("mc-scheduler-nobody-listens", lambda b, r: _mc("--scheduler",
                                                      f"tcp://127.0.0.1:{_free_port()}"), 2,

@@ -28,7 +28,7 @@ __all__ = ["KIND_PATTERN", "check_kind", "check_ports", "construct", "load_class
 
 #: A user class: "<module or file.py>:<ClassName>".
 KIND_PATTERN = re.compile(r"^(?P<where>[^:]+|[A-Za-z]:[^:]+):(?P<name>[A-Za-z_]\w*)$")
-_HOW = ("a built-in name, 'package.module:ClassName' or 'path/to/file.py:ClassName' (a "
+_HOW = ("a class, 'package.module:ClassName' or 'path/to/file.py:ClassName' (a "
         "relative path is relative to the scenario file's folder, or to the current folder "
         "for --set)")
 
@@ -74,7 +74,8 @@ def load_class(kind: str, source: str, field: str, base_dir: Path) -> type:
     """
     match = KIND_PATTERN.match(kind.strip())
     if match is None:
-        raise ConfigError(source, field, f"unknown kind {kind!r}: must be {_HOW}")
+        raise ConfigError(source, field, f"unknown kind {kind!r}: must be a built-in name or "
+                          f"{_HOW}")
     where, name = match["where"].strip(), match["name"]
     if where.endswith(".py") or "/" in where or "\\" in where:
         path = Path(where).expanduser()
