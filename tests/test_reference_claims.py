@@ -120,6 +120,20 @@ def test_network_claim_matches_the_exact_network_and_fails_on_wrong_rates(relatc
     assert claims["reference.network"].measured == pytest.approx(1e-2, rel=0.1)
 
 
+def test_network_claim_reads_the_window_up_to_its_end_not_the_end_sample(relatch_run):
+    """At a window's end the sample holds what the past-end policy made of it (run_past:
+    no deformation): the network claim compares only the samples inside the window."""
+    _, scenario, s, _ = relatch_run
+    t_i = ref.reshaper_events(scenario, s).latches[-1]
+    end = int(np.argmin(np.abs(s["t"] - (t_i + scenario.reshaping.window))))
+    assert np.isclose(s["t"][end], t_i + scenario.reshaping.window) and end < len(s["t"]) - 1
+    for k, status in ((end, "pass"), (end - 1, "fail")):
+        cp = s["control_points"].copy()
+        cp[k] = 0.0
+        claims = _by_id(ref.reference_claims(scenario, _edited(s, control_points=cp)))
+        assert claims["reference.network"].status == status, k
+
+
 def test_latched_force_fails_when_the_window_latched_another_sample(relatch_run):
     _, scenario, s, _ = relatch_run
     force = s["latched_force"].copy()

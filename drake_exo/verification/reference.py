@@ -273,8 +273,9 @@ def _waypoint_base(scenario: Scenario, events: Events, t_i: float) -> np.ndarray
 
 def exact_windows(scenario: Scenario, s: dict, events: Events
                   ) -> list[tuple[float, np.ndarray, ExactWindow | None]]:
-    """(t_i, indices of its 100 Hz samples, its ``ExactWindow`` for the logged F̂_h) of every
-    latched window with samples; the window is None where the exact network takes a free
+    """(t_i, indices of its 100 Hz samples strictly inside the window, its ``ExactWindow`` for
+    the logged F̂_h) of every latched window with samples (the sample at the window's end
+    holds what the past-end policy made of it: ``reference.end_steps`` checks it); the window is None where the exact network takes a free
     waypoint out of the box (21) at a sample (a bound binds: (27) is not linear there)."""
     cfg = scenario.reshaping
     n, T = cfg.num_waypoints, cfg.window
@@ -284,7 +285,7 @@ def exact_windows(scenario: Scenario, s: dict, events: Events
     out = []
     for t_i in events.latches:
         sel = np.flatnonzero((np.abs(lt - t_i) < _SAME) & (t > t_i + _SAME)
-                             & (t <= t_i + T + _SAME))
+                             & (t < t_i + T - _SAME))  # the end's sample is after its event
         if len(sel) == 0:
             continue
         window = ExactWindow(t_i, s["latched_force"][sel[0]], cfg.alpha, n, cfg.delta,
