@@ -275,8 +275,9 @@ def exact_windows(scenario: Scenario, s: dict, events: Events
                   ) -> list[tuple[float, np.ndarray, ExactWindow | None]]:
     """(t_i, indices of its 100 Hz samples strictly inside the window, its ``ExactWindow`` for
     the logged F̂_h) of every latched window with samples (the sample at the window's end
-    holds what the past-end policy made of it: ``reference.end_steps`` checks it); the window is None where the exact network takes a free
-    waypoint out of the box (21) at a sample (a bound binds: (27) is not linear there)."""
+    holds what the past-end policy made of it: ``reference.end_steps`` checks it); the
+    window is None where the exact network takes a free waypoint out of the box (21) at a
+    sample (a bound binds: (27) is not linear there)."""
     cfg = scenario.reshaping
     n, T = cfg.num_waypoints, cfg.window
     t, lt = s["t"], s["latch_time"][:, 0]
