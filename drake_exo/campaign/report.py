@@ -16,6 +16,7 @@ import math
 from pathlib import Path
 
 from drake_exo.campaign.spec import draw_values
+from drake_exo.verification.premises import READINGS, is_premise, run_reading
 
 __all__ = ["STATUSES", "Z95", "breakdown_by_draw", "markdown", "plot_margins", "summarize_runs",
            "wilson_interval", "write_csv"]
@@ -57,10 +58,14 @@ def summarize_runs(records: list[dict]) -> dict:
         e["wilson95"] = wilson_interval(e["passed"], evaluated)
     ok = sum(r["status"] == "ok" for r in records)
     n = len(records)
+    read = [run_reading({cid: c["status"] for cid, c in r["claims"].items()})
+            for r in records if r["claims"]]
+    readings = {k: dict(runs=read.count(k), wilson95=wilson_interval(read.count(k), len(read)))
+                for k in READINGS}
     return dict(runs=n, passed=ok, pass_rate=ok / n if n else None,
                 wilson95=wilson_interval(ok, n),
                 statuses={s: sum(r["status"] == s for r in records) for s in STATUSES},
-                claims=claims)
+                claims=claims, readings=readings)
 
 
 def _rate(rate, interval) -> str:
@@ -82,11 +87,19 @@ def markdown(summary: dict, title: str, records: list[dict]) -> str:
         lines += [f"Barrier ‖z1‖ < k_d (Theorem 5): {b['passed']}/{b['passed'] + b['failed']}"
                   f" runs, {_rate(b['pass_rate'], b['wilson95'])}; worst margin {worst} "
                   f"(run {b['worst_run']}).", ""]
-    lines += ["| claim | pass | fail | n/a | pass rate [Wilson 95 %] | worst margin | worst run |",
-              "|---|---|---|---|---|---|---|"]
+    judged = sum(v["runs"] for v in summary["readings"].values())
+    lines += [f"Reading of the {judged} verified runs (a premise of the theorems — Ω0, Theorem "
+              "4's gain conditions, the fit of W* and Kr against its error (61) — that fails "
+              "is not a broken guarantee; a conclusion or a re-derived block that fails with "
+              "every premise met is a violation):", ""]
+    lines += [f"- {k}: {v['runs']}, {_rate(v['runs'] / judged if judged else None, v['wilson95'])}"
+              for k, v in summary["readings"].items()]
+    lines += ["", "| claim | role | pass | fail | n/a | pass rate [Wilson 95 %] | worst margin "
+              "| worst run |", "|---|---|---|---|---|---|---|---|"]
     for cid, e in summary["claims"].items():
         margin = "—" if e["worst_margin"] is None else f"{e['worst_margin']:.4g}"
-        lines.append(f"| `{cid}` | {e['passed']} | {e['failed']} | {e['na']} | "
+        role = "premise" if is_premise(cid) else "conclusion"
+        lines.append(f"| `{cid}` | {role} | {e['passed']} | {e['failed']} | {e['na']} | "
                      f"{_rate(e['pass_rate'], e['wilson95'])} | {margin} | {e['worst_run']} |")
     failing = [r for r in records if r["status"] != "ok"]
     if failing:
