@@ -51,6 +51,7 @@ from drake_exo.blocks.human_force import AddHumanForce
 from drake_exo.blocks.impedance_model import AddImpedanceModel, ImpedanceModel
 from drake_exo.blocks.interaction import HandleForce, InteractionTorque
 from drake_exo.blocks.joint_reference import JointReference
+from drake_exo.blocks.sampled_controller import sampled_if_configured
 from drake_exo.blocks.trajectory_reshaper import TrajectoryReshaper
 from drake_exo.laws.controller_parameters import controller_parameters
 from drake_exo.laws.desired_trajectory import DesiredTrajectory
@@ -72,9 +73,11 @@ BLOCKS = {
                     "applied_generalized_force"),
     "disturbance": ("disturbance", "disturbance_bias", "disturbance_sum"),
 }
-#: Exported outputs that exist only when configured (``measured_state``: faulty encoders);
+#: Exported outputs that exist only when configured (``measured_state``: faulty encoders;
+#: ``controller_sample``, ``sample_adaptive_state``: ``controller.update: sampled``);
 #: ``log_periods`` may name them either way.
-OPTIONAL_OUTPUTS = ("measured_state", "adaptive_state_derivative")
+OPTIONAL_OUTPUTS = ("measured_state", "adaptive_state_derivative", "controller_sample",
+                    "sample_adaptive_state")
 #: A logged name "<output><suffix>" logs <output> a second time, at another period.
 LOG_SUFFIXES = ("_adaptive", "_sensor")
 
@@ -184,7 +187,8 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
     (applied), ``tau_command``, ``tau_e``, ``f_dis``, ``diagnostics``, ``adaptive_state``
     (the controller's weights and observer, layout ``controller.layout.state_slices``),
     ``adaptive_state_derivative`` (its rate), ``joint_reference`` ([q_r*; q̇_r*; q̈_r*], the
-    controller's input),
+    controller's input), with ``controller.update: sampled`` also ``controller_sample`` and
+    ``sample_adaptive_state`` (``blocks.sampled_controller``),
     ``residual`` and ``gap`` (PDNN), ``latch_time`` (t_i of the last latched window, −1
     before the first).
 
@@ -238,7 +242,8 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
     # inner_loop: τ_e = Jᵀ F_measured, the BLF adaptive controller, actuator saturation.
     interaction = builder.AddNamedSystem("interaction_torque",
                                          InteractionTorque(kinematics, laws))
-    controller = builder.AddNamedSystem("controller", make_controller(scenario, laws))
+    controller = builder.AddNamedSystem("controller", sampled_if_configured(
+        make_controller(scenario, laws), scenario.controller))  # controller.update
     tau_command, tau = AddActuators(builder, scenario.actuators, exo.geometry.effort_limits,
                                     laws)
     measured_state = state
@@ -278,7 +283,8 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
     exports["x_r"], exports["xdot_r"] = impedance.x_r, impedance.xdot_r
     for name in ("q_r", "qdot_r", "joint_reference"):
         exports[name] = joints.GetOutputPort(name)
-    for name in ("diagnostics", "adaptive_state", "adaptive_state_derivative"):
+    for name in ("diagnostics", "adaptive_state", "adaptive_state_derivative",
+                 "controller_sample", "sample_adaptive_state"):
         if controller.HasOutputPort(name):  # baselines have no adaptive state rate
             exports[name] = controller.GetOutputPort(name)
     if measured_state is not state:

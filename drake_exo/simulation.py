@@ -37,8 +37,10 @@ LOGGED_PORTS = ("state", "desired", "reference", "F_h", "F_measured", "tau",
 #: ``t_sensor``): where the measured force changes, so the impedance model (8) and the
 #: sensor model can be re-derived between its samples.
 SENSOR_PORTS = ("F_h", "F_measured", "desired", "reference")
-#: Logged every ``weights_log_period``, with the sample times ``t_adaptive``.
-ADAPTIVE_PORTS = ("adaptive_state", "adaptive_state_derivative")
+#: Logged every ``weights_log_period``, with the sample times ``t_adaptive`` (the last two
+#: only with ``controller.update: sampled``: the latest sample's inputs, τ_k and x_k).
+ADAPTIVE_PORTS = ("adaptive_state", "adaptive_state_derivative", "controller_sample",
+                  "sample_adaptive_state")
 #: Also logged at the adaptive samples, as ``<name>_adaptive``: what the controller saw at
 #: the very instant its state and rate were logged. The two publish grids (k·0.01 s and
 #: k·0.05 s in floating point) differ by an ulp, and update events (sensor samples, latches)

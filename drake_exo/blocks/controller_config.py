@@ -12,8 +12,9 @@ import numpy as np
 
 from drake_exo.config_io import ConfigError
 
-__all__ = ["CONTROLLER_KINDS", "DIAGNOSTICS", "MAX_FIT_SAMPLES", "MAX_RBF_CENTRES_Q",
-           "ControllerConfig", "diagnostic_index", "validate_gains"]
+__all__ = ["CONTROLLER_KINDS", "DIAGNOSTICS", "DISCRETIZATIONS", "MAX_FIT_SAMPLES",
+           "MAX_RBF_CENTRES_Q", "MIN_SAMPLE_PERIOD", "UPDATE_MODES", "ControllerConfig",
+           "diagnostic_index", "validate_gains", "validate_sampling"]
 
 _N = 2
 _JOINTS = ("shoulder", "elbow")
@@ -21,6 +22,16 @@ _JOINTS = ("shoulder", "elbow")
 #: Values of ``controller.kind``: the paper's controller and the baselines
 #: (``blocks.baseline_controllers``).
 CONTROLLER_KINDS = ("blf_nn", "pd_gravity", "computed_torque", "blf_fixed")
+
+#: Values of ``controller.update``: the paper's continuous-time controller, or the same
+#: controller run as a digital drive runs it (``blocks.sampled_controller``).
+UPDATE_MODES = ("continuous", "sampled")
+#: Values of ``controller.discretization``: how a sampled controller advances its states
+#: (``blocks.sampled_controller``).
+DISCRETIZATIONS = ("forward_euler", "adams_bashforth2")
+#: Smallest ``controller.sample_period`` [s] (100 kHz): a 20 s run is then 2·10⁶ samples,
+#: each a Python callback of ≈ 0.1 ms; below it a run stalls.
+MIN_SAMPLE_PERIOD = 1e-5
 
 #: Entry names of the ``diagnostics`` output, in order.
 DIAGNOSTICS = (
@@ -129,10 +140,30 @@ class ControllerConfig:
     effort_limits: list[float] | None = None
     #: Number of random samples of the least-squares fit of the initial weights.
     fit_samples: int = 3000
+    #: How the controller runs: "continuous" (the paper's: its states are continuous state
+    #: of the closed loop, τ a continuous function of them) or "sampled" (a digital drive:
+    #: every ``sample_period`` it samples its inputs, computes τ_k and steps its states by
+    #: ``discretization``; τ_k is held, applied ``compute_delay`` after the sample).
+    update: str = "continuous"
+    #: T_s [s] of ``update: sampled``; 0.005 (200 Hz) is the force sensor's period, so the
+    #: integrator stops at the same instants for both.
+    sample_period: float = 0.005
+    #: Delay [s] from a sample t_k to the instant its τ_k reaches the drives (0 <= delay
+    #: <= sample_period; ``update: sampled`` only: a continuous law has no sample instant).
+    compute_delay: float = 0.0
+    #: How ``update: sampled`` advances the controller's states x (weights, observer,
+    #: filters) from the rate f_k = ẋ(x_k, y_k) of the laws at the sample:
+    #: "forward_euler" x_{k+1} = x_k + T_s f_k (the default: what drive firmware does,
+    #: stable for the filters up to T_s = 2 T_f, and the laws re-derive per sample in the
+    #: simplest form), or "adams_bashforth2" x_{k+1} = x_k + T_s (3 f_k − f_{k−1})/2
+    #: (second order, explicit and causal; stable only up to T_s = T_f; README, "The
+    #: controller as the hardware runs it").
+    discretization: str = "forward_euler"
 
     def validate(self, source: str) -> None:
         """Raises ConfigError(source, "controller.<field>", reason) on an invalid value."""
         validate_gains(self, source)
+        validate_sampling(self, source)
 
 
 #: Largest ``rbf_centres_q``: 6 gives 2,304 C nodes per joint; 40 crashed the weight fit.
@@ -214,3 +245,37 @@ def validate_gains(config: ControllerConfig, source: str = "<controller>") -> No
     if config.q_lower is not None and config.q_upper is not None:
         if not np.all(np.asarray(config.q_upper) > np.asarray(config.q_lower)):
             raise ConfigError(source, "controller.q_upper", "needs q_upper > q_lower")
+
+
+def validate_sampling(config: ControllerConfig, source: str = "<controller>") -> None:
+    """Checks ``update``, ``sample_period``, ``compute_delay`` and ``discretization``: a
+    known mode and scheme, MIN_SAMPLE_PERIOD <= T_s <= 1 s, 0 <= delay <= T_s, and no delay
+    for a continuous controller. Raises ConfigError naming the field."""
+    for name, allowed in (("update", UPDATE_MODES), ("discretization", DISCRETIZATIONS)):
+        if getattr(config, name) not in allowed:
+            raise ConfigError(source, f"controller.{name}",
+                              f"must be one of {', '.join(allowed)}, got "
+                              f"{getattr(config, name)!r}")
+    period = config.sample_period
+    if isinstance(period, bool) or not (np.isfinite(period) and period > 0):
+        raise ConfigError(source, "controller.sample_period",
+                          f"needs a sample period > 0 s, got {period!r}")
+    if not MIN_SAMPLE_PERIOD <= period <= 1.0:
+        raise ConfigError(source, "controller.sample_period",
+                          f"needs {MIN_SAMPLE_PERIOD:g} s <= sample_period <= 1 s (100 kHz "
+                          f"to 1 Hz), got {period!r}")
+    delay = config.compute_delay
+    if isinstance(delay, bool) or not (np.isfinite(delay) and delay >= 0):
+        raise ConfigError(source, "controller.compute_delay",
+                          f"needs a delay >= 0 s, got {delay!r}")
+    if delay > period:
+        raise ConfigError(source, "controller.compute_delay",
+                          f"needs delay <= sample_period = {period!r} s (the command of a "
+                          f"sample reaches the drives before the next one is computed), got "
+                          f"{delay!r}")
+    if delay > 0 and config.update != "sampled":
+        raise ConfigError(source, "controller.compute_delay",
+                          f"needs controller.update: sampled (a continuous controller has no "
+                          f"sample instant to count the delay from; delay its measurements "
+                          f"with encoders.delay), got compute_delay = {delay!r} with update: "
+                          f"{config.update}")

@@ -1,11 +1,18 @@
 """The joint encoders: the q, q̇ that the controller and τ_e = Jᵀ F_h see [rad, rad/s].
 
-    q_measured    = Δ · round(q / Δ) + n_q,k        Δ = ``quantization`` [rad per count]
-    q̇_measured    = q̇ + n_q̇,k
+    q_measured    = Δ · round(q(t − τ_m) / Δ) + n_q,k        Δ = ``quantization`` [rad per count]
+    q̇_measured    = q̇(t − τ_m) + n_q̇,k
 
 with n_k ~ N(0, σ²) per joint, a pure function of (seed, k) held on [k T_s, (k+1) T_s),
 T_s = 1 / ``sample_rate`` (as the force sensor's noise). q̇ is not quantized: a drive's
 velocity estimate is filtered, so its error is modelled as noise.
+
+Measurement delay (``delay`` > 0, d = round(delay / T_s) whole samples, d >= 1): the encoders
+then sample [q; q̇] every T_s and the output on [t_k, t_{k+1}) is the sample taken at
+t_{k−d}, held (its age runs from d T_s to (d + 1) T_s). Without a delay the measurement is
+the plant's state itself (continuous in time). Drake updates every discrete state at an
+instant from the values before that instant, so a *sampled* controller sampling at t_k reads
+the encoders' output of [t_{k−1}, t_k): the sample of t_{k−1−d}.
 
 Off by default (every level 0): the diagram then wires the plant's state straight to the
 controller, without this system, so disabled encoders cost nothing per evaluation. The
@@ -16,14 +23,16 @@ barrier monitor (Theorem 5 is a claim about the true q).
 import dataclasses
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from drake_exo.config_io import ConfigError, check_nonnegative, check_positive
 
-__all__ = ["EncoderConfig", "Encoders", "encoder_noise", "quantize"]
+__all__ = ["MAX_DELAY_SAMPLES", "EncoderConfig", "Encoders", "encoder_noise", "quantize"]
 
 _STREAM = 0xE2C0
 _BLOCK = 4096
+#: Largest ``encoders.delay`` in samples (the history is discrete state of 4 per sample).
+MAX_DELAY_SAMPLES = 10_000
 
 
 @dataclasses.dataclass
@@ -36,13 +45,23 @@ class EncoderConfig:
     noise_std_q: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0])
     #: Standard deviation of the noise on q̇, per joint [rad/s].
     noise_std_qdot: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0])
-    #: Rate at which the noise sample is refreshed [Hz]; the default is the force sensor's,
-    #: so both refresh at the same instants and the integrator stops once per sample.
+    #: Rate at which the noise sample is refreshed, and the delayed state sampled [Hz]; the
+    #: default is the force sensor's, so both refresh at the same instants and the
+    #: integrator stops once per sample.
     sample_rate: float = 200.0
+    #: Measurement delay of q, q̇ [s], rounded to whole samples of ``sample_rate`` (module
+    #: docstring); 0: none. At most MAX_DELAY_SAMPLES samples.
+    delay: float = 0.0
 
     @property
     def active(self) -> bool:
-        return bool(self.quantization > 0 or any(self.noise_std_q) or any(self.noise_std_qdot))
+        return bool(self.quantization > 0 or any(self.noise_std_q) or any(self.noise_std_qdot)
+                    or self.delay_samples > 0)
+
+    @property
+    def delay_samples(self) -> int:
+        """d = round(delay · sample_rate), the delay in whole samples."""
+        return int(round(self.delay * self.sample_rate))
 
     def validate(self, source: str, prefix: str = "encoders") -> None:
         check_nonnegative(source, f"{prefix}.quantization", self.quantization)
@@ -55,6 +74,15 @@ class EncoderConfig:
         check_positive(source, f"{prefix}.sample_rate", self.sample_rate)
         if not np.isfinite(self.quantization):
             raise ConfigError(source, f"{prefix}.quantization", "must be finite")
+        check_nonnegative(source, f"{prefix}.delay", self.delay, maximum=1.0, unit=" s")
+        if self.delay_samples > MAX_DELAY_SAMPLES:
+            raise ConfigError(source, f"{prefix}.delay",
+                              f"needs at most {MAX_DELAY_SAMPLES} samples of sample_rate "
+                              f"({self.sample_rate} Hz), got {self.delay} s")
+        if self.delay > 0 and self.delay_samples == 0:
+            raise ConfigError(source, f"{prefix}.delay",
+                              f"{self.delay} s is less than half a sample at sample_rate "
+                              f"{self.sample_rate} Hz (it rounds to none): raise sample_rate")
 
 
 def quantize(q: np.ndarray, resolution: float) -> np.ndarray:
@@ -79,11 +107,18 @@ class Encoders(LeafSystem):
         self._seed = int(seed)
         self._blocks: dict[int, np.ndarray] = {}
         self._input = self.DeclareVectorInputPort("state", 4)
-        prerequisites = {self._input.ticket()}
+        self._noise_group = self._history_group = None
+        d = self._delay = config.delay_samples
+        prerequisites = set() if d else {self._input.ticket()}
         if np.any(self._std > 0):
-            self.DeclareDiscreteState(self._noise(0))
+            self._noise_group = self.DeclareDiscreteState(self._noise(0))
+            prerequisites.add(self.discrete_state_ticket(self._noise_group))
+        if d:  # [s_k, s_{k−1}, ..., s_{k−d}]: d + 1 samples of [q; q̇], newest first
+            self._history_group = self.DeclareDiscreteState(4 * (d + 1))
+            prerequisites.add(self.discrete_state_ticket(self._history_group))
+            self.DeclareInitializationDiscreteUpdateEvent(self._fill)
+        if self._noise_group is not None or d:
             self.DeclarePeriodicDiscreteUpdateEvent(1.0 / self._rate, 0.0, self._refresh)
-            prerequisites.add(self.xd_ticket())
         self.DeclareVectorOutputPort("measured_state", 4, self._calc,
                                      prerequisites_of_calc=prerequisites)
 
@@ -94,12 +129,27 @@ class Encoders(LeafSystem):
             table = self._blocks[block] = encoder_noise(self._seed, block)
         return self._std * table[offset]
 
+    def _fill(self, context, discrete_state) -> EventStatus:
+        """At initialization the history holds the initial state (the arm at rest before)."""
+        discrete_state.get_mutable_vector(self._history_group).SetFromVector(
+            np.tile(self._input.Eval(context), self._delay + 1))
+        return EventStatus.Succeeded()
+
     def _refresh(self, context, discrete_state) -> None:
-        discrete_state.set_value(self._noise(round(context.get_time() * self._rate)))
+        if self._noise_group is not None:
+            discrete_state.get_mutable_vector(self._noise_group).SetFromVector(
+                self._noise(round(context.get_time() * self._rate)))
+        if self._delay:
+            old = context.get_discrete_state(self._history_group).value()
+            discrete_state.get_mutable_vector(self._history_group).SetFromVector(
+                np.r_[self._input.Eval(context), old[:-4]])
 
     def _calc(self, context, output: BasicVector) -> None:
-        x = self._input.Eval(context)
+        if self._delay:
+            x = context.get_discrete_state(self._history_group).value()[-4:]
+        else:
+            x = self._input.Eval(context)
         y = np.r_[quantize(x[:2], self._delta), x[2:]]
-        if context.num_discrete_state_groups():
-            y += context.get_discrete_state_vector().value()
+        if self._noise_group is not None:
+            y += context.get_discrete_state(self._noise_group).value()
         output.SetFromVector(y)
