@@ -109,12 +109,15 @@ class Encoders(LeafSystem):
         self._input = self.DeclareVectorInputPort("state", 4)
         self._noise_group = self._history_group = None
         d = self._delay = config.delay_samples
-        prerequisites = set() if d else {self._input.ticket()}
+        # With a delay the output is the history's oldest sample; the input is read only
+        # before the history is filled (the initialization events of other systems, which
+        # Drake runs from the same pre-initialization context as this one's fill).
+        prerequisites = {self._input.ticket()}
         if np.any(self._std > 0):
             self._noise_group = self.DeclareDiscreteState(self._noise(0))
             prerequisites.add(self.discrete_state_ticket(self._noise_group))
-        if d:  # [s_k, s_{k−1}, ..., s_{k−d}]: d + 1 samples of [q; q̇], newest first
-            self._history_group = self.DeclareDiscreteState(4 * (d + 1))
+        if d:  # [s_k, s_{k−1}, ..., s_{k−d}]: d + 1 samples of [q; q̇], newest first; filled
+            self._history_group = self.DeclareDiscreteState(4 * (d + 1) + 1)
             prerequisites.add(self.discrete_state_ticket(self._history_group))
             self.DeclareInitializationDiscreteUpdateEvent(self._fill)
         if self._noise_group is not None or d:
@@ -132,7 +135,7 @@ class Encoders(LeafSystem):
     def _fill(self, context, discrete_state) -> EventStatus:
         """At initialization the history holds the initial state (the arm at rest before)."""
         discrete_state.get_mutable_vector(self._history_group).SetFromVector(
-            np.tile(self._input.Eval(context), self._delay + 1))
+            np.concatenate((np.tile(self._input.Eval(context), self._delay + 1), [1.0])))
         return EventStatus.Succeeded()
 
     def _refresh(self, context, discrete_state) -> None:
@@ -142,11 +145,13 @@ class Encoders(LeafSystem):
         if self._delay:
             old = context.get_discrete_state(self._history_group).value()
             discrete_state.get_mutable_vector(self._history_group).SetFromVector(
-                np.r_[self._input.Eval(context), old[:-4]])
+                np.concatenate((self._input.Eval(context), old[:-5], [1.0])))
 
     def _calc(self, context, output: BasicVector) -> None:
-        if self._delay:
-            x = context.get_discrete_state(self._history_group).value()[-4:]
+        history = (context.get_discrete_state(self._history_group).value() if self._delay
+                   else None)
+        if history is not None and history[-1]:  # filled: the sample of t_{k−d}
+            x = history[-5:-1]
         else:
             x = self._input.Eval(context)
         y = np.r_[quantize(x[:2], self._delta), x[2:]]

@@ -35,9 +35,11 @@ Ports: the wrapped system's input ports (same names and sizes); outputs ``tau`` 
 command the drives apply), ``diagnostics`` (of the latest sample), ``adaptive_state``
 (the wrapped system's ``adaptive_state`` with x_{k+1}), and, for a controller with an
 ``adaptive_state_derivative`` port (the BLF): ``adaptive_state_derivative`` (f_k of the
-latest sample), ``sample_adaptive_state`` ([x_k] or [x_k; f_{k−1}] with adams_bashforth2:
-the state the latest sample used) and ``controller_sample`` (``SAMPLE_FIELDS``: t_k, the
-sampled inputs, τ_k), from which verification re-derives the laws in their discrete form.
+latest sample) and ``sample_adaptive_state`` ([x_k] or [x_k; f_{k−1}] with
+adams_bashforth2: the state the latest sample used); and for every controller
+``controller_sample`` (``SAMPLE_FIELDS``: t_k, the sampled inputs, τ_k). All change together
+in one update, so any one instant's values belong to one sample: verification re-derives the
+laws in their discrete form from them.
 
 A user controller takes part in either of two ways: a LeafSystem with continuous state whose
 ``tau`` and time derivatives depend only on its state, inputs and time is wrapped as above;
@@ -58,9 +60,10 @@ _N = 2
 #: Entries of the ``controller_sample`` output, in order (sizes for n = 2 joints): the
 #: sample time t_k [s], the sampled ``state`` [q; q̇], ``reference`` [q_r*; q̇_r*; q̈_r*],
 #: ``tau_e`` [N·m], ``f_dis`` [N·m] (zeros unless the controller reads it) and the command
-#: τ_k [N·m] computed from them.
+#: τ_k [N·m] computed from them, and the number of samples taken so far (0: the
+#: initialization's evaluation at t = 0, before the first sample).
 SAMPLE_FIELDS = (("t", 1), ("state", 2 * _N), ("reference", 3 * _N), ("tau_e", _N),
-                 ("f_dis", _N), ("tau", _N))
+                 ("f_dis", _N), ("tau", _N), ("count", 1))
 #: Relative tolerance under which a delay counts as 0 or as a whole period.
 _SNAP = 1e-9
 
@@ -129,7 +132,7 @@ class SampledController(LeafSystem):
         self._g_x = self.DeclareDiscreteState(self._x_default.copy())      # x_{k+1}
         self._g_rate = self.DeclareDiscreteState(n)                          # f_k
         self._g_used = self.DeclareDiscreteState((2 if self._ab2 else 1) * n)  # x_k (, f_{k−1})
-        self._g_sample = self.DeclareDiscreteState(sum(s for _, s in SAMPLE_FIELDS) + 1)
+        self._g_sample = self.DeclareDiscreteState(sum(s for _, s in SAMPLE_FIELDS))
         self._g_diag = self.DeclareDiscreteState(len(DIAGNOSTICS))
         self._g_adaptive = self.DeclareDiscreteState(n_adaptive)
         #: [τ applied; τ pending] (pending: the latest command, before its delay has passed).
@@ -141,21 +144,17 @@ class SampledController(LeafSystem):
         if 0.0 < self.delay < self.period:
             self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.delay, self._apply)
 
-        ticket = self.discrete_state_ticket
         self.DeclareVectorOutputPort(
             "tau", _N, lambda c, o: o.SetFromVector(
                 c.get_discrete_state(self._g_tau).value()[:_N]),
-            prerequisites_of_calc={ticket(self._g_tau)})
+            prerequisites_of_calc={self.discrete_state_ticket(self._g_tau)})
         self.DeclareStateOutputPort("diagnostics", self._g_diag)
         self.DeclareStateOutputPort("adaptive_state",
                                     self._g_x if self._adaptive_is_x else self._g_adaptive)
+        self.DeclareStateOutputPort("controller_sample", self._g_sample)
         if self._has_rate:
             self.DeclareStateOutputPort("adaptive_state_derivative", self._g_rate)
             self.DeclareStateOutputPort("sample_adaptive_state", self._g_used)
-            self.DeclareVectorOutputPort(
-                "controller_sample", sum(s for _, s in SAMPLE_FIELDS), lambda c, o: o.SetFromVector(
-                    c.get_discrete_state(self._g_sample).value()[:-1]),
-                prerequisites_of_calc={ticket(self._g_sample)})
 
     def __getattr__(self, name):
         # What a run inspects on its controller (``layout``, ``parameters``, ``k_d``, ...)
@@ -198,13 +197,13 @@ class SampledController(LeafSystem):
         return {name: mine.Eval(context) for name, mine, _ in self._inputs}
 
     def _record(self, t: float, inputs: dict, tau: np.ndarray, count: float) -> np.ndarray:
-        rec = np.zeros(sum(s for _, s in SAMPLE_FIELDS) + 1)
+        rec = np.zeros(sum(s for _, s in SAMPLE_FIELDS))
         rec[self._sl["t"]] = t
         for name in ("state", "reference", "tau_e", "f_dis"):
             if name in inputs:
                 rec[self._sl[name]] = inputs[name]
         rec[self._sl["tau"]] = tau
-        rec[-1] = count  # samples taken so far (adams_bashforth2's first step is Euler's)
+        rec[self._sl["count"]] = count  # (adams_bashforth2's first step is Euler's)
         return rec
 
     def _initialize(self, context, discrete_state) -> EventStatus:
@@ -238,7 +237,7 @@ class SampledController(LeafSystem):
         t = context.get_time()
         inputs = self._read_inputs(context)
         x = context.get_discrete_state(self._g_x).value().copy()
-        count = context.get_discrete_state(self._g_sample).value()[-1]
+        count = context.get_discrete_state(self._g_sample).value()[self._sl["count"]][0]
         tau, diagnostics, rate = self._evaluate(t, x, inputs)
         h = self.period
         if self._ab2:

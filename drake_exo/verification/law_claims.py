@@ -12,8 +12,8 @@ from drake_exo.scenario import Scenario
 from drake_exo.verification.claims import Claim, claim, diagnostic, not_available
 from drake_exo.verification.law_oracle import LawOracle
 
-__all__ = ["IDENTITY_TOLERANCE", "LAW_IDS", "LAW_TOLERANCE", "PRIOR_TOLERANCE", "law_claims",
-           "oracle_for", "prior_claims"]
+__all__ = ["IDENTITY_TOLERANCE", "LAW_IDS", "LAW_TOLERANCE", "PRIOR_TOLERANCE", "law_blocks",
+           "law_claims", "oracle_for", "prior_claims"]
 
 
 #: Tolerance of the re-derived laws (relative to each signal's largest value over the run).
@@ -38,6 +38,11 @@ _LAW_BLOCKS = (("laws.W_D", ("W_D",), "(45)", "Ŵ̇_D, D-network law"),
                ("laws.observer", ("z_hat",), "(44)", "ẑ̇, observer state"),
                ("laws.filters", ("v_f", "u_f"), "Sec. V, README", "q̈ and τ filter rates"))
 LAW_IDS = ("laws.tau", "laws.f_hat", "laws.residual", *(b[0] for b in _LAW_BLOCKS))
+
+
+def law_blocks() -> tuple:
+    """(claim id, state blocks, equation, text) of each adaptive-state rate claim."""
+    return _LAW_BLOCKS
 
 
 def law_claims(scenario: Scenario, s: dict, plant) -> list[Claim]:

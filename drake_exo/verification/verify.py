@@ -31,6 +31,10 @@ module each:
   joint range up to the mechanical stops' compliance.
 - Consistency of the controller's diagnostics with the signals, and (``report``) of
   ``summary.json`` and ``scenario.yaml`` with the signals, two-sided.
+- With ``controller.update: sampled`` (``sampled``): the laws in their discrete form per
+  sample, the discretization step, the sample instants and the hold; the proofs' identities
+  n/a; ``quantities["sampling"]`` lists which claims were re-derived per sample, which are
+  n/a and which hold as stated.
 
 Claims that follow from others, or hold by construction on runs of ``simulate``, say so in
 their ``derived`` field (README, "What each claim can and cannot detect").
@@ -57,6 +61,13 @@ from drake_exo.verification.lyapunov import baseline_lyapunov_claims, lyapunov_c
 from drake_exo.verification.proofs import proof_claims
 from drake_exo.verification.reference import reference_claims
 from drake_exo.verification.reshaping import box_claims, pdnn_claims, reshape_claims
+from drake_exo.verification.sampled import (
+    is_sampled,
+    sampled_consistency_claims,
+    sampled_law_claims,
+    sampled_proof_claims,
+    sampling_summary,
+)
 from drake_exo.verification.sensor import sensor_claims
 
 __all__ = ["verify"]
@@ -79,11 +90,18 @@ def verify(scenario: Scenario, signals: dict) -> Verification:
         lyap, quantities, series["lyapunov"] = baseline_lyapunov_claims(scenario, signals)
         shared["plant"] = PlantModel.of_subject(scenario.subject)
     claims += lyap
+    sampled = is_sampled(scenario)  # controller.update: sampled (``verification.sampled``)
     if adaptive:  # the re-derived laws and the proof's steps are those of (43)-(48)
-        claims += law_claims(scenario, signals, shared["plant"])
+        if sampled:  # the laws in discrete form, per sample; the proofs' identities n/a
+            claims += sampled_law_claims(scenario, signals, shared["plant"])
+        else:
+            claims += law_claims(scenario, signals, shared["plant"])
         claims += prior_claims(scenario, signals, shared["plant"])
-        proof, quantities["proof"] = proof_claims(scenario, signals, shared)
-        claims += proof
+        if sampled:
+            claims += sampled_proof_claims()
+        else:
+            proof, quantities["proof"] = proof_claims(scenario, signals, shared)
+            claims += proof
     pdnn, quantities["pdnn"], series["pdnn"] = pdnn_claims(scenario, signals)
     claims += pdnn
     claims += reshape_claims(scenario, signals)
@@ -95,7 +113,11 @@ def verify(scenario: Scenario, signals: dict) -> Verification:
     claims += sensor_claims(scenario, signals)
     claims += box_claims(scenario, signals)
     claims += joint_limit_claims(scenario, signals, shared["plant"])
-    claims += consistency_claims(scenario, signals)
+    if sampled:
+        claims += sampled_consistency_claims(scenario, signals)
+        quantities["sampling"] = sampling_summary(scenario, claims)
+    else:
+        claims += consistency_claims(scenario, signals)
     quantities["barrier"] = {k: v for k, v in b.items() if k in ("k_d", "Y0", "k_a")}
     series["barrier"] = dict(t=signals["t"], z1_norm=b["z1_norm"], k_d=b["k_d"])
     return Verification(claims=claims, quantities=quantities, series=series)
