@@ -61,7 +61,7 @@ class EncoderConfig:
     @property
     def delay_samples(self) -> int:
         """d = round(delay · sample_rate), the delay in whole samples."""
-        return int(round(self.delay * self.sample_rate))
+        return round(self.delay * self.sample_rate)
 
     def validate(self, source: str, prefix: str = "encoders") -> None:
         check_nonnegative(source, f"{prefix}.quantization", self.quantization)
