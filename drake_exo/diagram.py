@@ -245,7 +245,7 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
     controller = builder.AddNamedSystem("controller", sampled_if_configured(
         make_controller(scenario, laws), scenario.controller))  # controller.update
     tau_command, tau = AddActuators(builder, scenario.actuators, exo.geometry.effort_limits,
-                                    laws)
+                                    laws, scenario.loop_time_scale())
     measured_state = state
     if scenario.encoders.active:  # only then: ideal encoders add no system
         encoders = builder.AddNamedSystem("encoders", Encoders(scenario.encoders, scenario.seed))

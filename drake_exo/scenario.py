@@ -129,6 +129,21 @@ class Scenario:
                               f"‖z1(0)‖ = {z1_norm:.4g} rad must be < k_d = "
                               f"{self.controller.k_d} rad (Theorem 5)")
 
+    def loop_time_scale(self) -> float:
+        """The fastest time scale the closed loop resolves [s]: the shortest sample period
+        of its sampled devices (the force sensor, faulty encoders, a sampled controller)
+        and the controller's filter T_f (5 ms by default: the sensor's 200 Hz). A torque
+        lag much shorter than it is algebraic (``actuators.effective_torque_lag``)."""
+        sensor, c = self.human_force.sensor, self.controller
+        periods = [float(c.filter_time_constant)]
+        if sensor.enabled and sensor.sampled:
+            periods.append(1.0 / sensor.sample_rate)
+        if self.encoders.active:
+            periods.append(1.0 / self.encoders.sample_rate)
+        if getattr(c, "update", "continuous") == "sampled":
+            periods.append(float(c.sample_period))
+        return min(periods)
+
     def _check_reachable(self, kinematics: ArmKinematics) -> None:
         """x_d*(t) stays in the workspace over the run: a path out of reach is a bad
         scenario, not a failed run. x_d* is periodic after its ramp, so

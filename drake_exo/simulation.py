@@ -23,7 +23,7 @@ from drake_exo.laws.law_set import PAPER_LAWS, Laws
 from drake_exo.scenario import Scenario
 
 __all__ = ["ADAPTIVE_INPUTS", "ADAPTIVE_PORTS", "LOGGED_PORTS", "SENSOR_PORTS", "RunResult",
-           "sensor_log_period", "simulate", "simulator_config"]
+           "WallTimeExceededError", "sensor_log_period", "simulate", "simulator_config"]
 
 #: Exported ports of the Fig. 2 diagram that a run records.
 #: (``x_d``, ``x_r``, ``q_r`` and ``qdot_r`` are taken from the logs of ``desired``,
@@ -47,6 +47,14 @@ ADAPTIVE_PORTS = ("adaptive_state", "adaptive_state_derivative", "controller_sam
 #: at the shared nominal time fall between them, so the 100 Hz samples are not that instant.
 ADAPTIVE_INPUTS = ("state", "joint_reference", "tau_e", "tau", "tau_command", "f_dis",
                    "F_h", "diagnostics", "measured_state")  # the last with faulty encoders
+
+
+class WallTimeExceededError(RuntimeError):
+    """``simulate``'s wall-time budget ran out; ``sim_time`` [s] is how far the run got."""
+
+    def __init__(self, message: str, sim_time: float):
+        super().__init__(message)
+        self.sim_time = sim_time
 
 
 class _DeferredSignals:
@@ -139,7 +147,7 @@ def simulate(scenario: Scenario, *, log_period: float = 0.01,
              weights_log_period: float = 0.05, progress: bool = False,
              duration: float | None = None, on_barrier: str = "raise",
              on_advance: Callable[[float], None] | None = None,
-             laws: Laws = PAPER_LAWS) -> RunResult:
+             laws: Laws = PAPER_LAWS, wall_time_budget: float | None = None) -> RunResult:
     """Builds Fig. 2 for ``scenario`` and simulates it to ``duration`` (default: the
     scenario's). Signals are logged every ``log_period``; the controller's 1542 adaptive
     states and their rates every ``weights_log_period`` (as ``adaptive_state`` and
@@ -152,6 +160,9 @@ def simulate(scenario: Scenario, *, log_period: float = 0.01,
     violation's ``time`` and ``message`` (None if the barrier held). ``on_advance(t)`` is
     called after each of the 100 equal chunks of simulated time (e.g. to sample memory use).
     ``laws`` are the equations the blocks evaluate (``build_diagram``).
+    ``wall_time_budget`` [s] (None: none) bounds the simulation's wall time: the monitor
+    stops the run at the first step past it and ``WallTimeExceededError`` is raised (a campaign
+    records it as a ``timeout``).
     """
     if on_barrier not in ("raise", "stop", "continue"):
         raise ValueError(f"on_barrier must be raise, stop or continue, got {on_barrier!r}")
@@ -177,9 +188,14 @@ def simulate(scenario: Scenario, *, log_period: float = 0.01,
     succeeded = EventStatus.Succeeded()
 
     deferred = _DeferredSignals()
+    deadline = {"at": math.inf, "hit": None}
 
     def monitor(root_context) -> EventStatus:
         deferred.deliver()  # a SIGINT or SIGTERM that arrived during the step raises here
+        if time.perf_counter() > deadline["at"]:
+            deadline["hit"] = (f"wall-time budget of {wall_time_budget:g} s exceeded at t = "
+                               f"{root_context.get_time():.6f} s of {end:g} s simulated")
+            return EventStatus.Failed(None, deadline["hit"])
         # Theorem 5's barrier at every accepted step; the controller words the failure.
         # z1 = q − q_r* with q_r* = Ω⁻¹(x_r), as JointReference computes it, but from the
         # impedance model's state: the controller's own z1 would cost a full evaluation of
@@ -205,6 +221,8 @@ def simulate(scenario: Scenario, *, log_period: float = 0.01,
     end = scenario.duration if duration is None else duration
     report = _Progress(end, progress)
     wall_start = time.perf_counter()
+    if wall_time_budget is not None:
+        deadline["at"] = wall_start + float(wall_time_budget)
     simulator.Initialize()
     try:
         with deferred:
@@ -214,6 +232,8 @@ def simulate(scenario: Scenario, *, log_period: float = 0.01,
                 if on_advance is not None:
                     on_advance(t)
     except RuntimeError:
+        if deadline["hit"] is not None:
+            raise WallTimeExceededError(deadline["hit"], context.get_time()) from None
         if on_barrier != "stop" or not broken:
             raise
         end = context.get_time()  # stopped at the barrier: a result, not an error

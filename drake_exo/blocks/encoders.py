@@ -154,7 +154,9 @@ class Encoders(LeafSystem):
             x = history[-5:-1]
         else:
             x = self._input.Eval(context)
-        y = np.r_[quantize(x[:2], self._delta), x[2:]]
+        y = np.array(x, dtype=float)  # (np.r_ cost ≈ 20 µs at every derivative evaluation)
+        if self._delta > 0:
+            y[:2] = quantize(x[:2], self._delta)
         if self._noise_group is not None:
             y += context.get_discrete_state(self._noise_group).value()
         output.SetFromVector(y)

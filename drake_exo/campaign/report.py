@@ -22,7 +22,7 @@ __all__ = ["STATUSES", "Z95", "breakdown_by_draw", "markdown", "plot_margins", "
 
 #: Two-sided 95 % standard normal quantile.
 Z95 = 1.959963984540054
-STATUSES = ("ok", "claim_failed", "barrier_broken", "error")
+STATUSES = ("ok", "claim_failed", "barrier_broken", "error", "timeout")
 BARRIER = "theorem5.barrier"
 
 
@@ -75,7 +75,9 @@ def markdown(summary: dict, title: str, records: list[dict]) -> str:
     lines = [f"# {title}", "",
              f"Runs with every claim holding: {summary['passed']}/{summary['runs']}, "
              f"{_rate(summary['pass_rate'], summary['wilson95'])} (Wilson 95 %); "
-             f"statuses {summary['statuses']}.", ""]
+             f"statuses {summary['statuses']}.", "",
+             f"Timeouts (stopped at the per-run wall-time budget): "
+             f"{summary['statuses'].get('timeout', 0)}.", ""]
     if BARRIER in summary["claims"]:
         b = summary["claims"][BARRIER]
         worst = "—" if b["worst_margin"] is None else f"{b['worst_margin']:.4g} rad"

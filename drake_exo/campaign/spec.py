@@ -62,6 +62,16 @@ class CampaignSpec:
     #: Overrides applied to every run; by default windows that the short horizon cuts are
     #: still latched (so Theorem 3 is checked on them).
     extra_overrides: tuple[str, ...] = ("reshaping.past_end_policy=run_past",)
+    #: Wall-time budget of one run's simulation [s]: a run past it is stopped and recorded
+    #: with status "timeout" (and its overrides), and the worker moves on. None: the larger
+    #: of 300 s and 60 s per simulated second (``run_budget``).
+    time_budget: float | None = None
+
+    def run_budget(self) -> float:
+        """The per-run wall-time budget [s] (``time_budget``)."""
+        if self.time_budget is not None:
+            return float(self.time_budget)
+        return max(300.0, 60.0 * float(self.duration))
 
     def validate(self, source: str = "campaign") -> None:
         """Raises ConfigError naming the field of a value no campaign can mean."""
@@ -71,6 +81,8 @@ class CampaignSpec:
                 raise ConfigError(source, name, f"needs an integer in [1, {top}], got "
                                   f"{value!r}")
         check_positive(source, "duration", self.duration, maximum=MAX_DURATION, unit=" s")
+        if self.time_budget is not None:
+            check_positive(source, "time_budget", self.time_budget, unit=" s")
         check_nonnegative(source, "seed", self.seed)
         amplitude = self.disturbance_amplitude
         check_nonnegative(source, "disturbance_amplitude",
@@ -147,7 +159,8 @@ def run_key(scenario_text: str, duration: float, overrides: list[str]) -> str:
 
 def make_tasks(spec: CampaignSpec, out: Path | None) -> list[dict]:
     """The campaign's runs, in index order: index, key, scenario path and text, overrides,
-    duration and results folder (None: the worker verifies in a temporary folder)."""
+    duration, results folder (None: the worker verifies in a temporary folder) and the
+    per-run wall-time budget (not part of the key)."""
     path = scenario_path(spec.scenario).resolve()
     base = load_scenario(path)
     text = path.read_text()
@@ -158,7 +171,8 @@ def make_tasks(spec: CampaignSpec, out: Path | None) -> list[dict]:
         key = run_key(text, spec.duration, overrides)
         tasks.append(dict(index=i, key=key, scenario=str(path), scenario_text=text,
                           duration=spec.duration, overrides=overrides,
-                          out=None if out is None else str(Path(out) / f"run_{i:04d}")))
+                          out=None if out is None else str(Path(out) / f"run_{i:04d}"),
+                          time_budget=spec.run_budget()))
     if tasks:  # a bad --draw or --set field fails here, once, not in every worker
         load_scenario(path, tasks[0]["overrides"])
     return tasks

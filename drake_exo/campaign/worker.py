@@ -7,7 +7,7 @@ import traceback
 from pathlib import Path
 
 from drake_exo.scenario import load_scenario
-from drake_exo.simulation import simulate
+from drake_exo.simulation import WallTimeExceededError, simulate
 from drake_exo.verification.report import write_and_verify
 
 __all__ = ["run_one"]
@@ -26,7 +26,8 @@ def _scenario_file(task: dict, scratch: Path) -> str:
 
 def run_one(task: dict) -> dict:
     """Simulates and verifies one run (in a worker process). Returns a JSON-able record
-    (index, key, overrides, status, claims, message, wall time); never raises."""
+    (index, key, overrides, status, claims, message, wall time); never raises. A simulation
+    past the task's ``time_budget`` [s] is stopped: status "timeout"."""
     start = time.perf_counter()
     record = dict(index=task["index"], key=task["key"], overrides=task["overrides"],
                   status="ok", claims={}, message="")
@@ -36,7 +37,11 @@ def run_one(task: dict) -> dict:
                 *task["overrides"], f"duration={float(task['duration'])!r}"])
             folder = Path(task["out"]) if task.get("out") else Path(scratch) / "run"
             try:
-                result = simulate(scenario, progress=False)
+                result = simulate(scenario, progress=False,
+                                  wall_time_budget=task.get("time_budget"))
+            except WallTimeExceededError as e:  # the budget ran out: a record, and move on
+                record.update(status="timeout", message=str(e), sim_time_s=e.sim_time)
+                return record
             except RuntimeError as e:  # the barrier monitor stopped the run
                 record.update(status="barrier_broken", message=str(e))
                 record["claims"]["theorem5.barrier"] = dict(status="fail", margin=None,

@@ -16,6 +16,7 @@ import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import DiagramBuilder
 
+from drake_exo.blocks.actuators import effective_torque_lag
 from drake_exo.blocks.exoskeleton import HANDLE_BODY, AddExoskeletonPlant
 from drake_exo.scenario import Scenario
 from drake_exo.verification.claims import Claim, claim, not_available
@@ -209,7 +210,8 @@ def actuator_claims(scenario: Scenario, s: dict) -> list[Claim]:
     t, tau = s["t"], s["tau"]
     u = np.clip(s["tau_command"], lower, upper)
     on = _on(scenario, t)
-    T = float(scenario.actuators.torque_lag)
+    # The lag as built: algebraic below its threshold (``actuators.effective_torque_lag``).
+    T = effective_torque_lag(scenario.actuators, scenario.loop_time_scale())
     h = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
     if 0 < T < 0.5 * h - 1e-12:
         return [not_available(cid, "applied τ through the actuator model", "ActuatorConfig",
@@ -219,7 +221,9 @@ def actuator_claims(scenario: Scenario, s: dict) -> list[Claim]:
         mine = on[:, None] * lag_response(u, t, T)
         bound, model = LAG_TOLERANCE, f"lag T = {T:g} s (interpolated between samples)"
     else:
-        mine, bound, model = on[:, None] * u, ACTUATOR_TOLERANCE, "no lag"
+        mine, bound, model = on[:, None] * u, ACTUATOR_TOLERANCE, (
+            f"torque_lag {scenario.actuators.torque_lag:g} s below the algebraic threshold: "
+            "no lag" if scenario.actuators.torque_lag > 0 else "no lag")
     scale = float(np.max(np.abs(u)))
     measured, detail = relative_deviation(mine, tau, t, "N m", scale, "max |sat(τ_command)|")
     clipped = int(np.count_nonzero(np.any(u != s["tau_command"], axis=1)))
