@@ -67,8 +67,8 @@ BLOCKS = {
     "human": ("human_force", "force_sensor"),
     "outer_loop": ("trajectory_reshaper", "impedance_model_inputs", "impedance_model",
                    "impedance_model_outputs", "joint_reference"),
-    "inner_loop": ("encoders", "interaction_torque", "controller", "actuators",
-                   "actuator_faults"),
+    "inner_loop": ("encoders", "interaction_torque", "interaction_torque_sample", "controller",
+                   "actuators", "actuator_faults"),
     "exoskeleton": ("plant", "scene_graph", "handle_force", "minus_f_dis", "joint_stops",
                     "applied_generalized_force"),
     "disturbance": ("disturbance", "disturbance_bias", "disturbance_sum"),
@@ -246,15 +246,26 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
         make_controller(scenario, laws), scenario.controller))  # controller.update
     tau_command, tau = AddActuators(builder, scenario.actuators, exo.geometry.effort_limits,
                                     laws, scenario.loop_time_scale())
-    measured_state = state
+    measured_state = sampled_state = state
     if scenario.encoders.active:  # only then: ideal encoders add no system
         encoders = builder.AddNamedSystem("encoders", Encoders(scenario.encoders, scenario.seed))
         builder.Connect(state, encoders.get_input_port())
-        measured_state = encoders.get_output_port()
+        measured_state = encoders.GetOutputPort("measured_state")
+        sampled_state = encoders.GetOutputPort("measured_sample")
     builder.Connect(measured_state, interaction.GetInputPort("state"))
     builder.Connect(force.F_measured, interaction.GetInputPort("F_measured"))
-    builder.Connect(interaction.get_output_port(), controller.GetInputPort("tau_e"))
-    builder.Connect(measured_state, controller.GetInputPort("state"))
+    if scenario.controller.update == "sampled":
+        # Sample, then compute: at t_k a sampled controller reads the samples the encoders and
+        # the force sensor take at t_k (their held outputs still show t_{k−1}'s then).
+        seen = builder.AddNamedSystem("interaction_torque_sample",
+                                      InteractionTorque(kinematics, laws))
+        builder.Connect(sampled_state, seen.GetInputPort("state"))
+        builder.Connect(force.F_sample, seen.GetInputPort("F_measured"))
+        builder.Connect(seen.get_output_port(), controller.GetInputPort("tau_e"))
+        builder.Connect(sampled_state, controller.GetInputPort("state"))
+    else:
+        builder.Connect(interaction.get_output_port(), controller.GetInputPort("tau_e"))
+        builder.Connect(measured_state, controller.GetInputPort("state"))
     builder.Connect(joints.GetOutputPort("joint_reference"),
                     controller.GetInputPort("reference"))
     builder.Connect(controller.GetOutputPort("tau"), tau_command)

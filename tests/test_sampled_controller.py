@@ -251,3 +251,28 @@ def test_the_encoders_delay_whole_samples_of_the_state():
     lag = d + 1
     assert np.array_equal(s["measured_state"][lag:], s["state"][:-lag])
     assert np.max(np.abs(s["measured_state"][lag:] - s["state"][lag:])) > 1e-4
+
+
+def test_a_sampled_controller_reads_the_samples_taken_at_its_instant():
+    """Sample, then compute: at t_k the controller reads the encoders' sample of t_k − d
+    (not the previous one still held) and the force sensor's sample of t_k."""
+    d, period = 2, 0.005
+    r = _run("controller.update=sampled", f"encoders.delay={d * period}", duration=0.2,
+             log_period=period, weights_log_period=period)
+    s, layout = r.signals, sample_layout()
+    record = s["controller_sample"]
+    assert np.allclose(s["t_adaptive"], s["t"]) and len(s["t"]) > 30
+    # The logger at t_j sees the record of the sample at t_{j−1}: its state is q(t_{j−1−d}).
+    k = np.flatnonzero(record[:, layout["count"]][:, 0] > 0)[3:]
+    t_k = record[k, layout["t"]][:, 0]
+    j = np.round(t_k / period).astype(int)
+    assert np.array_equal(j, k - 1)
+    assert np.array_equal(record[k, layout["state"]], s["state"][j - d])
+    # Its τ_e is J(q_measured)ᵀ of the force sampled at t_k, which F_measured holds on
+    # [t_k, t_{k+1}) (so the logger shows it at t_{k+1}), not the one held before t_k.
+    kin = r.exo.kinematics
+    expected = np.array([kin.jacobian(s["state"][i - d, :2]).T @ s["F_measured"][i + 1]
+                         for i in j])
+    assert np.allclose(record[k, layout["tau_e"]], expected, rtol=1e-12, atol=1e-12)
+    stale = np.array([kin.jacobian(s["state"][i - d, :2]).T @ s["F_measured"][i] for i in j])
+    assert np.max(np.abs(record[k, layout["tau_e"]] - stale)) > 1e-3

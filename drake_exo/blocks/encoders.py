@@ -11,8 +11,11 @@ Measurement delay (``delay`` > 0, d = round(delay / T_s) whole samples, d >= 1):
 then sample [q; q̇] every T_s and the output on [t_k, t_{k+1}) is the sample taken at
 t_{k−d}, held (its age runs from d T_s to (d + 1) T_s). Without a delay the measurement is
 the plant's state itself (continuous in time). Drake updates every discrete state at an
-instant from the values before that instant, so a *sampled* controller sampling at t_k reads
-the encoders' output of [t_{k−1}, t_k): the sample of t_{k−1−d}.
+instant from the values before that instant, so ``measured_state`` at an encoder instant t_k
+is still the previous sample's (t_{k−1−d}); ``measured_sample`` is the sample taken *at* the
+present instant (t_{k−d}; between instants the held one, as ``measured_state``): what a
+sampled controller reads at t_k ("sample, then compute", as the force sensor's
+``F_sample``).
 
 Off by default (every level 0): the diagram then wires the plant's state straight to the
 controller, without this system, so disabled encoders cost nothing per evaluation. The
@@ -97,7 +100,8 @@ def encoder_noise(seed: int, block: int) -> np.ndarray:
 
 
 class Encoders(LeafSystem):
-    """Input ``state`` (4) [q; q̇] -> output ``measured_state`` (4); seeded, reproducible."""
+    """Input ``state`` (4) [q; q̇] -> outputs ``measured_state`` (4) and ``measured_sample``
+    (4, the sample taken at the present instant; module docstring); seeded, reproducible."""
 
     def __init__(self, config: EncoderConfig, seed: int = 0):
         super().__init__()
@@ -124,6 +128,9 @@ class Encoders(LeafSystem):
             self.DeclarePeriodicDiscreteUpdateEvent(1.0 / self._rate, 0.0, self._refresh)
         self.DeclareVectorOutputPort("measured_state", 4, self._calc,
                                      prerequisites_of_calc=prerequisites)
+        self.DeclareVectorOutputPort(
+            "measured_sample", 4, lambda context, output: self._calc(context, output, True),
+            prerequisites_of_calc=prerequisites | {self.time_ticket()})
 
     def _noise(self, k: int) -> np.ndarray:
         block, offset = divmod(k, _BLOCK)
@@ -147,16 +154,25 @@ class Encoders(LeafSystem):
             discrete_state.get_mutable_vector(self._history_group).SetFromVector(
                 np.concatenate((self._input.Eval(context), old[:-5], [1.0])))
 
-    def _calc(self, context, output: BasicVector) -> None:
+    def _samples_now(self, context) -> bool:
+        """Whether the context's time is one of the encoders' instants k T_s."""
+        k = context.get_time() * self._rate
+        return abs(k - round(k)) <= 1e-9 * max(1.0, abs(k))
+
+    def _calc(self, context, output: BasicVector, sample_now: bool = False) -> None:
+        """``measured_state`` (the held values), or with ``sample_now`` at an encoder instant
+        the values its update there is about to hold: sample t_{k−d} and noise n_k."""
+        now = sample_now and self._samples_now(context)
         history = (context.get_discrete_state(self._history_group).value() if self._delay
                    else None)
         if history is not None and history[-1]:  # filled: the sample of t_{k−d}
-            x = history[-5:-1]
+            x = history[4 * (self._delay - 1):4 * self._delay] if now else history[-5:-1]
         else:
             x = self._input.Eval(context)
         y = np.array(x, dtype=float)  # (np.r_ cost ≈ 20 µs at every derivative evaluation)
         if self._delta > 0:
             y[:2] = quantize(x[:2], self._delta)
         if self._noise_group is not None:
-            y += context.get_discrete_state(self._noise_group).value()
+            y += (self._noise(round(context.get_time() * self._rate)) if now
+                  else context.get_discrete_state(self._noise_group).value())
         output.SetFromVector(y)

@@ -6,6 +6,7 @@ import time
 import traceback
 from pathlib import Path
 
+from drake_exo.results.writer import summarize
 from drake_exo.scenario import load_scenario
 from drake_exo.simulation import WallTimeExceededError, simulate
 from drake_exo.verification.report import write_and_verify
@@ -26,7 +27,9 @@ def _scenario_file(task: dict, scratch: Path) -> str:
 
 def run_one(task: dict) -> dict:
     """Simulates and verifies one run (in a worker process). Returns a JSON-able record
-    (index, key, overrides, status, claims, message, wall time); never raises. A simulation
+    (index, key, overrides, status, claims, message, wall time, and for a completed run
+    ``metrics``: RMS z1, peak |τ|, real-time factor, simulation wall time); never raises.
+    A simulation
     past the task's ``time_budget`` [s] is stopped: status "timeout"."""
     start = time.perf_counter()
     record = dict(index=task["index"], key=task["key"], overrides=task["overrides"],
@@ -52,6 +55,9 @@ def run_one(task: dict) -> dict:
                                            measured=c.measured, bound=c.bound)
                                 for c in v.claims}
             record["max_z1_norm"] = result.max_z1_norm
+            summary = summarize(result)  # the run's metrics (as in its summary.json)
+            record["metrics"] = {k: summary[k] for k in (
+                "rms_error_rad", "max_abs_torque", "real_time_factor", "wall_time_s")}
             record["status"] = "ok" if v.passed else "claim_failed"
             if not v.passed:
                 record["message"] = "failed: " + ", ".join(
