@@ -44,7 +44,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 import math
 import os
 import sys
@@ -54,12 +53,25 @@ from pathlib import Path
 import numpy as np
 
 from drake_exo.campaign.report import wilson_interval
-from drake_exo.campaign.runner import RECORDS, CampaignProgress, RecordStream, load_records
+from drake_exo.campaign.runner import RECORDS, run_tasks
+from drake_exo.campaign.scheduler import (
+    DEFAULT_CONNECT_TIMEOUT,
+    check_connect_timeout,
+    check_scheduler_address,
+    check_workers,
+    probe_scheduler,
+)
 from drake_exo.campaign.spec import run_key
-from drake_exo.campaign.worker import run_one
-from drake_exo.config_io import ConfigError
-from drake_exo.results.folder import claim_output_folder
-from drake_exo.scenario import load_scenario, scenario_path
+from drake_exo.cli import EXIT_INTERRUPTED, EXIT_TERMINATED, Terminated, run_guarded
+from drake_exo.config_io import COMMAND_LINE, ConfigError, check_positive
+from drake_exo.results.folder import check_claim
+from drake_exo.scenario import MAX_DURATION, load_scenario, scenario_path
+
+#: The kind of the output folder (its ``.drake_exo`` marker).
+KIND = "digital_controller"
+#: Bounds of --rates [Hz] and --delays-ms [ms]: beyond them a cell cannot be meant (100 kHz
+#: is 10^5 discrete updates per simulated second; a second of loop delay is no controller).
+MAX_RATE, MAX_DELAY_MS = 1e5, 1e3
 
 #: The scenarios of the sweep: name -> (shipped scenario, extra overrides).
 SCENARIOS = {"subject1": ("subject1", ()),
@@ -81,9 +93,12 @@ MECHANISM = {"Table II (default)": (),
              "K_d = 3 /s": ("controller.K_d=[3.0, 3.0]",),
              "ε = 0.2, K_d = 3": ("controller.sign_width=0.2", "controller.K_d=[3.0, 3.0]"),
              "observer off": ("controller.observer=false",)}
-MECHANISM_DELAYS_MS = (0.0, 3.0, 4.5, 6.0, 8.0, 11.0, 15.0)
-#: Horizon of the mechanism runs [s]: the ramp and most of the first period, no push.
-MECHANISM_DURATION = 3.0
+MECHANISM_DELAYS_MS = (0.0, 3.0, 4.5, 6.0, 8.0, 11.0)
+#: Horizon of the mechanism runs [s]: the ramp and the start of the first period, no push
+#: (a delay past the margin breaks the barrier within the first second). Each run is the
+#: continuous controller with encoder samples at 2 kHz, about 8 s of wall time per
+#: simulated second, so this is what keeps the mechanism a few minutes on two workers.
+MECHANISM_DURATION = 1.5
 
 
 def cell_overrides(rate: float | str, delay_s: float) -> list[str]:
@@ -113,7 +128,7 @@ def make_grid(scenarios, rates, delays_ms, duration: float) -> list[dict]:
     for name in scenarios:
         base, extra = SCENARIOS[name]
         path = scenario_path(base).resolve()
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
         for rate in (CONTINUOUS, *rates):
             for delay_ms in delays_ms:
                 overrides = [*extra, *cell_overrides(rate, delay_ms * 1e-3)]
@@ -131,7 +146,7 @@ def mechanism_tasks(start: int, delays_ms=MECHANISM_DELAYS_MS,
                     duration: float = MECHANISM_DURATION) -> list[dict]:
     """The mechanism runs (module docstring), indexed from ``start``."""
     path = scenario_path("subject1").resolve()
-    text = path.read_text()
+    text = path.read_text(encoding="utf-8")
     tasks = []
     for name, gains in MECHANISM.items():
         for delay_ms in delays_ms:
@@ -171,49 +186,6 @@ def velocity_loop(gains: tuple[str, ...]) -> dict:
     omega = max(rates)
     return dict(damping=damping.tolist(), omega_c=omega, delay_margin_ms=1e3 * math.pi
                 / (2.0 * omega), omega_c_range=[min(rates), max(rates)])
-
-
-def _execute(todo: list[dict], stream: RecordStream, done: dict, scheduler, workers) -> int:
-    """Submits ``todo`` to Dask (a LocalCluster of single-threaded worker processes unless
-    ``scheduler``) and streams each record; returns the number of workers."""
-    from dask.distributed import Client, LocalCluster, as_completed
-
-    cluster = None
-    if scheduler:
-        client = Client(scheduler, timeout="30s")
-    else:
-        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                               processes=True, dashboard_address=None,
-                               silence_logs=logging.ERROR)
-        client = Client(cluster)
-    bar = CampaignProgress(len(todo) + len(done), len(done), 0, True)
-    futures = []
-    try:
-        n_workers = len(client.nthreads())
-        bar.start = time.perf_counter()
-        futures = [client.submit(run_one, t, key=f"drake_exo-digital-{t['key']}", pure=False)
-                   for t in todo]
-        by_key = {f.key: t for f, t in zip(futures, todo, strict=True)}
-        for future in as_completed(futures):
-            task = by_key[future.key]
-            try:
-                record = future.result()
-            except Exception as e:  # the worker died (run_one itself never raises)
-                record = dict(index=task["index"], key=task["key"],
-                              overrides=task["overrides"], status="error", claims={},
-                              wall_time_s=0.0, message=f"worker failed: {e}")
-            record["cell"] = task["cell"]
-            stream.append(record)
-            done[record["key"]] = record
-            bar.update(record)
-    finally:
-        bar.close()
-        for f in futures:
-            f.cancel()
-        client.close()
-        if cluster is not None:
-            cluster.close()
-    return n_workers
 
 
 def cell_row(record: dict) -> dict:
@@ -387,6 +359,24 @@ def heat_maps(rows: list[dict], rates, delays_ms, scenarios, out: Path) -> list[
     return paths
 
 
+def _numbers(option: str, text: str, low: float, high: float, unit: str,
+             strict: bool) -> tuple[float, ...]:
+    """The comma-separated numbers of ``option``, each finite and in (low or [low, high]
+    ``unit``; ConfigError naming the option otherwise."""
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise ConfigError(COMMAND_LINE, option, f"expected comma-separated numbers, got "
+                          f"{text!r}") from None
+    for v in values:
+        if not (math.isfinite(v) and (v > low if strict else v >= low) and v <= high):
+            raise ConfigError(COMMAND_LINE, option, f"each value must be finite and in "
+                              f"{'(' if strict else '['}{low:g}, {high:g}] {unit}, got {v:g}")
+    if len(set(values)) != len(values):
+        raise ConfigError(COMMAND_LINE, option, f"a value repeats in {text!r}")
+    return values
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True)
@@ -396,53 +386,56 @@ def main(argv: list[str] | None = None) -> int:
                         help="loop delays [ms], comma-separated")
     parser.add_argument("--duration", type=float, default=DURATION, help="per run [s]")
     parser.add_argument("--scenarios", default=",".join(SCENARIOS))
-    parser.add_argument("--scheduler", default=None, metavar="ADDRESS")
-    parser.add_argument("--workers", type=int, default=None)
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="a running Dask scheduler (default: a local cluster)")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="local cluster size (default: one worker per core)")
+    parser.add_argument("--connect-timeout", type=float, default=DEFAULT_CONNECT_TIMEOUT,
+                        metavar="SECONDS",
+                        help="how long --scheduler has to answer (default "
+                             f"{DEFAULT_CONNECT_TIMEOUT:g} s)")
     parser.add_argument("--resume", action="store_true")
-    parser.add_argument("--overwrite", action="store_true")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace --out if it is an earlier digital_controller folder")
     parser.add_argument("--no-figures", action="store_true")
     parser.add_argument("--no-mechanism", action="store_true",
                         help="skip the mechanism runs (encoder delay × gain sets)")
     args = parser.parse_args(argv)
-    try:
-        rates = tuple(float(v) for v in args.rates.split(","))
-        delays = tuple(float(v) for v in args.delays_ms.split(","))
-        scenarios = tuple(args.scenarios.split(","))
-        unknown = [s for s in scenarios if s not in SCENARIOS]
-        if unknown or not rates or min(rates) <= 0 or min(delays) < 0 or args.duration <= 0:
-            raise ValueError(f"unknown scenario {unknown}" if unknown else
-                             "rates and the duration must be > 0, delays >= 0")
-    except ValueError as e:
-        print(f"digital_controller: error: {e}", file=sys.stderr)
-        return 2
+    return run_guarded(lambda: _run(args), "digital_controller")
+
+
+def _run(args) -> int:
+    """Everything is checked before the folder is claimed or a cluster starts (as
+    ``campaign.runner.run_campaign`` does); the folder is filled run by run (resumable)."""
+    rates = _numbers("--rates", args.rates, 0.0, MAX_RATE, "Hz", strict=True)
+    delays = _numbers("--delays-ms", args.delays_ms, 0.0, MAX_DELAY_MS, "ms", strict=False)
+    check_positive(COMMAND_LINE, "--duration", args.duration, maximum=MAX_DURATION, unit=" s")
+    scenarios = tuple(args.scenarios.split(","))
+    unknown = [s for s in scenarios if s not in SCENARIOS]
+    if unknown or len(set(scenarios)) != len(scenarios):
+        raise ConfigError(COMMAND_LINE, "--scenarios", f"unknown or repeated: "
+                          f"{', '.join(unknown) or args.scenarios}; known: "
+                          f"{', '.join(SCENARIOS)}")
+    scheduler = None if args.scheduler is None else check_scheduler_address(args.scheduler)
+    check_workers(args.workers)
+    check_connect_timeout(args.connect_timeout)
+    if scheduler is not None:
+        probe_scheduler(scheduler, args.connect_timeout)
+    target = check_claim(args.out, KIND, overwrite=args.overwrite, resume=args.resume)
     start = time.perf_counter()
+    tasks = make_grid(scenarios, rates, delays, args.duration)
+    if not args.no_mechanism:
+        tasks += mechanism_tasks(len(tasks))
     try:
-        tasks = make_grid(scenarios, rates, delays, args.duration)
-        if not args.no_mechanism:
-            tasks += mechanism_tasks(len(tasks))
-        out = claim_output_folder(args.out, "digital_controller", overwrite=args.overwrite,
-                                  resume=args.resume)
-        done = load_records(out / RECORDS)
-        if done and not args.resume:
-            raise ConfigError(str(out / RECORDS), "<file>", "holds finished runs: pass "
-                              "--resume, or choose another --out")
-        keys = {t["key"] for t in tasks}
-        done = {k: r for k, r in done.items() if k in keys}
-        todo = [t for t in tasks if t["key"] not in done]
-        print(f"digital_controller: {len(tasks)} runs, {len(done)} done, submitting "
-              f"{len(todo)}", file=sys.stderr, flush=True)
-        stream = RecordStream(out / RECORDS)
-        try:
-            workers = _execute(todo, stream, done, args.scheduler, args.workers) if todo else 0
-        finally:
-            stream.close()
-    except ConfigError as e:
-        print(f"digital_controller: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"\ndigital_controller: interrupted; finished runs are in {args.out / RECORDS}: "
+        done, workers = run_tasks(tasks, target, KIND, scheduler=scheduler,
+                                  workers=args.workers, resume=args.resume,
+                                  overwrite=args.overwrite,
+                                  connect_timeout=args.connect_timeout)
+    except (KeyboardInterrupt, Terminated) as e:
+        what = "terminated (SIGTERM)" if isinstance(e, Terminated) else "interrupted"
+        print(f"\ndigital_controller: {what}; the finished runs are in {target / RECORDS}: "
               "rerun with --resume", file=sys.stderr)
-        return 130
+        return EXIT_TERMINATED if isinstance(e, Terminated) else EXIT_INTERRUPTED
     by_key = {t["key"]: t for t in tasks}
     records = sorted((dict(r, cell=by_key[k]["cell"]) for k, r in done.items()),
                      key=lambda r: r["index"])
@@ -452,19 +445,29 @@ def main(argv: list[str] | None = None) -> int:
     summary = margins_summary(rows, rates, delays)
     rtfs = [r["rtf"] for r in rows if r["rtf"] is not None]
     held = sum(r["held"] for r in rows)
-    meta = dict(duration=args.duration, workers=workers, wall_s=time.perf_counter() - start,
+    meta = dict(duration=args.duration, mechanism_duration=MECHANISM_DURATION,
+                workers=workers, wall_s=time.perf_counter() - start,
+                worker_s=sum(r["wall_time_s"] for r in records),
                 rtf_median=float(np.median(rtfs)) if rtfs else None,
                 rtf_min=min(rtfs, default=None), rtf_max=max(rtfs, default=None),
-                barrier_held=held, barrier_wilson95=wilson_interval(held, len(rows)))
-    (out / "digital_controller.json").write_text(json.dumps(
+                barrier_held=held, barrier_wilson95=wilson_interval(held, len(rows)),
+                statuses={s: sum(r["status"] == s for r in records)
+                          for s in sorted({r["status"] for r in records})})
+    _write_atomic(target / "digital_controller.json", json.dumps(
         dict(summary=summary, meta=meta, rows=rows, mechanism=mechanism), indent=1,
         default=float))
     text = markdown(rows, summary, rates, delays, meta) + mechanism_markdown(mechanism)
-    (out / "digital_controller.md").write_text(text)
+    _write_atomic(target / "digital_controller.md", text)
     if not args.no_figures:
-        heat_maps(rows, rates, delays, scenarios, out)
+        heat_maps(rows, rates, delays, scenarios, target)
     print(text)
     return 0
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.partial")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
 
 
 if __name__ == "__main__":

@@ -56,12 +56,19 @@ def _stress(*argv) -> tuple[str, list[str]]:
     return ("stress_campaign", ["--out", "mc", "--runs", "2", *argv])
 
 
+def _digital(*argv) -> tuple[str, list[str]]:
+    return ("digital_controller", ["--out", "dc", "--duration", "0.05", "--no-mechanism",
+                                   *argv])
+
+
 #: Every analysis script that writes a folder, with arguments that keep it cheap; the
 #: policy cases below run each of them against the same targets.
 WRITERS = {
     "baselines": ["--scenarios", "subject1", "--controllers", "pd_gravity", "--duration",
                   "0.05"],
     "benchmarks": ["--only", "B3", "--quick"],
+    "digital_controller": ["--scenarios", "subject1", "--rates", "1000", "--delays-ms", "0",
+                           "--duration", "0.05", "--no-mechanism", "--workers", "1"],
     "long_run": ["--duration", "1", "--growth-from", "0.5"],
     "lyapunov_boundedness": ["--scenarios", "subject1", "--duration", "0.05"],
     "monte_carlo": ["--runs", "1", "--duration", "0.2"],
@@ -189,6 +196,20 @@ CASES = [
      ["--draw", "FIELD=LOW,HIGH"]),
     ("mc-set-bad-value", lambda b, r: _mc("--set", "controller.K1=[-1, 1]"), 2,
      ["--set controller.K1=[-1, 1]", "'controller.K1'"]),
+    # the digital-controller sweep
+    ("digital-rates-zero", lambda b, r: _digital("--rates", "200,0"), 2,
+     ["--rates", "(0, 100000] Hz", "got 0"]),
+    ("digital-rates-not-numbers", lambda b, r: _digital("--rates", "fast"), 2,
+     ["--rates", "comma-separated numbers", "'fast'"]),
+    ("digital-delay-negative", lambda b, r: _digital("--delays-ms", "-1"), 2,
+     ["--delays-ms", "[0, 1000] ms", "got -1"]),
+    ("digital-scenario-unknown", lambda b, r: _digital("--scenarios", "subject9"), 2,
+     ["--scenarios", "subject9", "known: subject1"]),
+    ("digital-duration-zero", lambda b, r: _digital("--duration", "0"), 2,
+     ["--duration", "> 0"]),
+    ("digital-workers-zero", lambda b, r: _digital("--workers", "0"), 2, ["--workers"]),
+    ("digital-resume-a-campaign", lambda b, r: _digital("--resume") if _marked(
+        b, "dc", "campaign") else None, 2, ["--out", "neither resumed nor replaced"]),
     # the stress campaign
     ("stress-duration-too-short", lambda b, r: _stress("--duration", "0.2"), 2,
      ["--duration", ">= 0.286 s", "got 0.2"]),

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import scipy.signal
 
+from drake_exo.blocks.actuators import ActuatorConfig, effective_torque_lag
 from drake_exo.blocks.exoskeleton import PlantModel
 from drake_exo.campaign.spec import CampaignSpec, sample_overrides
 from drake_exo.config_io import ConfigError
@@ -163,6 +164,37 @@ def test_torque_lag_is_a_first_order_filter_of_the_command():
         gap = np.max(np.abs(s["tau"][:, j] - command[:, j]))  # the lag's own effect
         assert gap > 0.5
         assert np.max(np.abs(s["tau"][:, j] - expected)) < 0.05 * gap
+
+
+def test_a_lag_far_below_the_loop_time_scale_is_algebraic():
+    """The issue's 4.4 µs lag is no actuator in the diagram (5 % of T_f = 5 ms is the
+    threshold); ``algebraic_lag_below: 0`` integrates it, and a sampled controller's period
+    sets the scale when it is the shortest."""
+    def faults(*overrides):
+        diagram = build_diagram(load_scenario("subject1", list(overrides))).diagram
+        return [s.get_name() for s in diagram.GetSystems()].count("actuator_faults")
+
+    assert load_scenario("subject1").loop_time_scale() == 0.005
+    assert effective_torque_lag(ActuatorConfig(torque_lag=2.4e-4), 0.005) == 0.0
+    assert effective_torque_lag(ActuatorConfig(torque_lag=2.6e-4), 0.005) == 2.6e-4
+    assert faults("actuators.torque_lag=4.43399e-06") == 0
+    assert faults("actuators.torque_lag=4.43399e-06", "actuators.algebraic_lag_below=0") == 1
+    sampled = load_scenario("subject1", ["controller.update=sampled",
+                                         "controller.sample_period=0.001"])
+    assert sampled.loop_time_scale() == 0.001
+
+
+def test_an_algebraic_lag_moves_the_arm_by_the_order_of_the_lag_times_its_speed():
+    """Dropping a lag T shifts τ by about T in time, so q by the order of T·|q̇|: the run
+    with the lag of 0.1 ms integrated (the reference) and the one with it algebraic differ
+    by between 0.1 and 2 T·max|q̇| over 0.15 s of a push (measured: 1.1)."""
+    lag = 1e-4
+    algebraic = _run([f"actuators.torque_lag={lag}"], duration=0.15)
+    integrated = _run([f"actuators.torque_lag={lag}", "actuators.algebraic_lag_below=0"],
+                      duration=0.15)
+    gap = np.max(np.abs(algebraic["state"][:, :2] - integrated["state"][:, :2]))
+    speed = np.max(np.abs(integrated["state"][:, 2:]))
+    assert 0.1 * lag * speed < gap < 2.0 * lag * speed
 
 
 def test_loss_of_actuation_zeroes_the_torque():

@@ -43,7 +43,8 @@ from drake_exo.campaign.worker import run_one
 from drake_exo.config_io import ConfigError, check_input_file
 from drake_exo.results.folder import MARKER, check_claim, claim_output_folder, read_marker
 
-__all__ = ["RECORDS", "CampaignProgress", "RecordStream", "load_records", "run_campaign"]
+__all__ = ["RECORDS", "CampaignProgress", "RecordStream", "load_records", "run_campaign",
+           "run_tasks"]
 
 #: The streamed records' file name inside OUT.
 RECORDS = "runs.jsonl"
@@ -219,37 +220,10 @@ def run_campaign(spec: CampaignSpec, out: Path, *, scheduler: str | None = None,
     # resume or overwrite. Nothing is created yet.
     target = check_claim(out, "campaign", overwrite=overwrite, resume=resume)
     tasks = make_tasks(spec, target / "runs" if keep_runs else None)  # validates the draws
-    records_path = target / RECORDS
-    done = load_records(records_path) if resume else {}
-    keys = {t["key"] for t in tasks}
-    stale = set(done) - keys
-    if stale:
-        print(f"note: {len(stale)} records in {records_path} are not runs of this campaign "
-              "(other seed or ranges) and are left out of its summary", file=sys.stderr)
-    done = {k: r for k, r in done.items() if k in keys}
-    todo = [t for t in tasks if t["key"] not in done]
-    fresh = not (resume and read_marker(target) is not None)
-    out = claim_output_folder(target, "campaign", overwrite=overwrite, resume=resume)
-    client = cluster = None
-    try:
-        try:
-            if todo:
-                client, cluster = _client(scheduler, workers, connect_timeout)
-        except BaseException:  # no cluster: the folder just claimed goes again
-            if fresh:
-                _unclaim(out)
-            raise
-        if progress or resume:
-            print(f"campaign: {len(tasks)} runs, {len(done)} already done, submitting "
-                  f"{len(todo)}", file=sys.stderr, flush=True)
-        bar = CampaignProgress(len(tasks), len(done),
-                               sum(r["status"] != "ok" for r in done.values()), progress)
-        n_workers = _execute(todo, records_path, done, bar, client) if todo else 0
-    finally:
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
+    done, n_workers = run_tasks(tasks, target, "campaign", scheduler=scheduler,
+                                workers=workers, resume=resume, overwrite=overwrite,
+                                progress=progress, connect_timeout=connect_timeout)
+    out = target
     records = sorted(done.values(), key=lambda r: r["index"])
     summary = summarize_runs(records)
     summary["spec"] = dataclasses.asdict(spec)
@@ -266,6 +240,51 @@ def run_campaign(spec: CampaignSpec, out: Path, *, scheduler: str | None = None,
                                                     indent=1, default=float))
     _write_atomic(out / "campaign.md", markdown(summary, title, records))
     return summary
+
+
+def run_tasks(tasks: list[dict], target: Path, kind: str, *, scheduler: str | None = None,
+              workers: int | None = None, resume: bool = False, overwrite: bool = False,
+              progress: bool = True,
+              connect_timeout: float = DEFAULT_CONNECT_TIMEOUT) -> tuple[dict, int]:
+    """Runs ``tasks`` (``worker.run_one``'s) into the folder ``target`` of ``kind``, already
+    checked by ``check_claim`` (as are ``scheduler``, ``workers`` and ``connect_timeout``):
+    reads OUT/runs.jsonl with ``resume``, claims the folder, starts the cluster (a folder
+    just claimed goes again if it cannot start), submits the runs without a record and
+    streams each record. Returns (the records of ``tasks`` by key, the number of workers;
+    0 if nothing was left to run). Shared by ``run_campaign`` and analysis scripts that
+    build their own task lists (``analysis/digital_controller.py``)."""
+    records_path = target / RECORDS
+    done = load_records(records_path) if resume else {}
+    keys = {t["key"] for t in tasks}
+    stale = set(done) - keys
+    if stale:
+        print(f"note: {len(stale)} records in {records_path} are not runs of this campaign "
+              "(other seed or ranges) and are left out of its summary", file=sys.stderr)
+    done = {k: r for k, r in done.items() if k in keys}
+    todo = [t for t in tasks if t["key"] not in done]
+    fresh = not (resume and read_marker(target) is not None)
+    out = claim_output_folder(target, kind, overwrite=overwrite, resume=resume)
+    client = cluster = None
+    try:
+        try:
+            if todo:
+                client, cluster = _client(scheduler, workers, connect_timeout)
+        except BaseException:  # no cluster: the folder just claimed goes again
+            if fresh:
+                _unclaim(out)
+            raise
+        if progress or resume:
+            print(f"{kind}: {len(tasks)} runs, {len(done)} already done, submitting "
+                  f"{len(todo)}", file=sys.stderr, flush=True)
+        bar = CampaignProgress(len(tasks), len(done),
+                               sum(r["status"] != "ok" for r in done.values()), progress)
+        n_workers = _execute(todo, records_path, done, bar, client) if todo else 0
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    return done, n_workers
 
 
 def _execute(todo: list[dict], records_path: Path, done: dict, bar: CampaignProgress,

@@ -54,18 +54,23 @@ _OPTIONAL_COLUMNS = {"measured_state": 4, "adaptive_state_derivative": "adaptive
                      "F_h_adaptive": 2, "diagnostics_adaptive": "diagnostics",
                      "measured_state_adaptive": 4, "desired": 6, "reference": 6,
                      "latched_force": 2, "F_h_sensor": 2, "F_measured_sensor": 2,
-                     "desired_sensor": 6, "reference_sensor": 6}
+                     "desired_sensor": 6, "reference_sensor": 6,
+                     # controller.update: sampled (blocks.sampled_controller.SAMPLE_FIELDS)
+                     "controller_sample": 18, "sample_adaptive_state": "adaptive_state"}
 #: The sample-time arrays every results folder has: ``t`` (every signal without a grid of
 #: its own) and ``t_adaptive`` (the adaptive state's samples, every ``weights_log_period``,
 #: a subset of ``t``). Any other ``t_NAME`` (``t_sensor``) is the grid of the signals
 #: ``*_NAME``.
 _TIMES = ("t", "t_adaptive")
+#: The signals on ``t_adaptive`` (``simulation.ADAPTIVE_PORTS``).
+_ADAPTIVE = ("adaptive_state", "adaptive_state_derivative", "controller_sample",
+             "sample_adaptive_state")
 
 
 def _grid(name: str, grids) -> str:
     """The sample times of signal ``name``: ``t_NAME`` for a signal ``*_NAME`` (and the
     adaptive state and its rate), else ``t``."""
-    if name in ("adaptive_state", "adaptive_state_derivative"):
+    if name in _ADAPTIVE:
         return "t_adaptive"
     for grid in grids:
         if grid != "t" and name.endswith(grid[1:]):
