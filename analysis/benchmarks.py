@@ -1,4 +1,4 @@
-"""Benchmarks B1-B6 of the closed loop (issues 7, 12): prints tables, writes JSON and a PNG.
+"""Benchmarks B1-B7 of the closed loop (issues 7, 12, 23): prints tables, writes JSON and a PNG.
 
     python analysis/benchmarks.py --out DIR            # full: 20 s runs (tens of minutes)
     python analysis/benchmarks.py --out DIR --quick    # short horizons (a few minutes)
@@ -12,7 +12,9 @@ closed loop's state sizes) and the real-time factor it caps; since issue 12 (the
 integrated per window) B5 measures what sets the floor now: the steps the 200 Hz sensor and
 the reshaper's checks force, the C++ cost per step at 1,551 states, the Python cost per
 evaluation. B6 (with B1, in the same run) the same closed loop as one flat ODE with scipy's
-solve_ivp (RK45, LSODA, BDF): wall time and agreement with the diagram. Every run is a fresh child
+solve_ivp (RK45, LSODA, BDF): wall time and agreement with the diagram. B7 the default scenario
+with the controller sampled at 200 Hz (``controller.update: sampled``) beside the continuous
+one, alternating, in the same run: the speed-up ratio. Every run is a fresh child
 process (its own peak memory, ru_maxrss); capped runs are reported as capped. Library code:
 ``analysis/bench/benchmarks.py``.
 """
@@ -33,7 +35,7 @@ from drake_exo.results.folder import StagedFolder
 from drake_exo.scenario import load_scenario
 
 #: The benchmarks ``--only`` may name.
-BENCHMARKS = ("B1", "B2", "B3", "B4", "B5", "B6")
+BENCHMARKS = ("B1", "B2", "B3", "B4", "B5", "B6", "B7")
 
 
 def _fmt(value, spec=".3g"):
@@ -183,6 +185,25 @@ def _print_b5(b5, b1=None):
               f"{cl['wall_to_floor']:.1f}× the floor (a)")
 
 
+def _print_b7(b7):
+    print("\nB7 sampled controller at 200 Hz vs the continuous default (alternating, "
+          f"{b7['repeats']} each)")
+    for name in ("continuous", "sampled_200hz"):
+        for r in b7[name]:
+            if "wall_s" not in r:
+                print(f"  {name:14s} {r.get('status')} {r.get('error', '')}")
+                continue
+            st = r["stats"]
+            print(f"  {name:14s} wall {r['wall_s']:7.2f} s  RTF {r['real_time_factor']:6.2f}  "
+                  f"steps {st['steps']:6d}  evaluations {st['derivative_evaluations']:7d}  "
+                  f"max ‖z1‖ {r['max_z1_norm']:.4f}")
+    if "speedup" in b7:
+        d = b7["q_difference"]
+        print(f"  speed-up (median wall continuous / sampled): {b7['speedup']:.2f}×; "
+              f"max |q_sampled − q_continuous| = {d['q_max_difference']:.2e} rad at t = "
+              f"{d['at_t']:.2f} s")
+
+
 def _print_b6(b6):
     print(f"\nB6 the flat ODE peer (drake_exo.flat_closed_loop; scipy solve_ivp, rtol = atol = "
           f"{b6['tolerance']:g}; pieces: restarted at every event instant, through: one call "
@@ -285,6 +306,10 @@ def _run(args, which: set[str], out: Path) -> None:
                                        closed_loop_run=results.get("B1", {}).get("closed_loop"),
                                        window_ms=window_ms)
         _print_b5(results["B5"], results.get("B1"))
+    if "B7" in which:
+        results["B7"] = bm.sampled_vs_continuous(overrides=args.set,
+                                                 duration=5.0 if args.quick else None)
+        _print_b7(results["B7"])
     with open(out / "benchmarks.json", "w") as f:  # inside the staging folder
         json.dump(results, f, indent=2, allow_nan=True, default=float)
 

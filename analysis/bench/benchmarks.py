@@ -344,6 +344,40 @@ def closed_loop(scenario=None, overrides=(), duration=None, reference_accuracy=1
     return out
 
 
+# --- B7 --------------------------------------------------------------------------------------
+
+#: B7's sampled controller (issue 23): 200 Hz, on the force sensor's own sample instants.
+SAMPLED_200HZ = ("controller.update=sampled", "controller.sample_period=0.005")
+
+
+def sampled_vs_continuous(scenario=None, overrides=(), duration=None, repeats: int = 2,
+                          timeout=None) -> dict:
+    """B7: the default (continuous) closed loop and the same scenario with the controller
+    sampled at 200 Hz (``SAMPLED_200HZ``), each ``repeats`` times, alternating (C S C S:
+    the machine's drift falls on both), every run a fresh child. The ratio is the median
+    continuous wall over the median sampled wall; also the steps, the evaluations and the
+    largest |q_sampled − q_continuous| of the first pair."""
+    runs = {"continuous": [], "sampled_200hz": []}
+    for _ in range(repeats):
+        for name, extra in (("continuous", ()), ("sampled_200hz", SAMPLED_200HZ)):
+            runs[name].append(run_isolated(_sim_run, timeout, scenario=scenario,
+                                           overrides=[*overrides, *extra], integrator=None,
+                                           accuracy=None, duration=duration))
+    out = dict(repeats=repeats)
+    ok = all(r.get("status", "ok") == "ok" and "wall_s" in r for v in runs.values() for r in v)
+    if ok:
+        out["q_difference"] = q_difference(runs["sampled_200hz"][0], runs["continuous"][0])
+    for name, rs in runs.items():
+        out[name] = [{k: v for k, v in r.items() if k not in ("t", "q", "t_adaptive",
+                                                              "weights", "settling")}
+                     for r in rs]
+    if ok:
+        median = {name: float(np.median([r["wall_s"] for r in rs])) for name, rs in runs.items()}
+        out["median_wall_s"] = median
+        out["speedup"] = median["continuous"] / median["sampled_200hz"]
+    return out
+
+
 # --- B6 --------------------------------------------------------------------------------------
 
 #: B6's variants of the flat ODE (``drake_exo.flat_closed_loop``): (scipy method, event
