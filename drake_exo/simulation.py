@@ -251,7 +251,12 @@ def simulate(scenario: Scenario, *, log_period: float = 0.01,
     wall_start = time.perf_counter()
     if wall_time_budget is not None:
         deadline["at"] = wall_start + float(wall_time_budget)
-    simulator.Initialize()
+    try:
+        simulator.Initialize()  # the monitor runs here too: a budget may run out already
+    except RuntimeError:
+        if deadline["hit"] is not None:
+            raise WallTimeExceededError(deadline["hit"], context.get_time()) from None
+        raise
     try:
         with deferred:
             for t in np.linspace(0.0, end, 101)[1:]:

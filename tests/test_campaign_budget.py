@@ -27,8 +27,13 @@ def test_simulate_stops_at_its_budget():
     scenario = load_scenario("subject1", list(QUICK))
     with pytest.raises(WallTimeExceededError) as e:
         simulate(scenario, duration=5.0, wall_time_budget=0.2)
-    assert 0.0 < e.value.sim_time < 5.0
+    assert 0.0 <= e.value.sim_time < 5.0
     assert "wall-time budget of 0.2 s" in str(e.value)
+    # Spent before the first step (the monitor also runs in Initialize): still a timeout,
+    # not a failed run (it was recorded as barrier_broken before).
+    with pytest.raises(WallTimeExceededError) as e:
+        simulate(scenario, duration=5.0, wall_time_budget=1e-9)
+    assert e.value.sim_time == 0.0
 
 
 def test_a_run_past_its_budget_is_a_timeout_record_and_one_within_it_is_not():
@@ -37,10 +42,11 @@ def test_a_run_past_its_budget_is_a_timeout_record_and_one_within_it_is_not():
     assert record["status"] == "timeout"
     assert record["overrides"] == task["overrides"] and record["key"] == task["key"]
     assert "budget" in record["message"] and record["sim_time_s"] < task["duration"]
-    assert record["wall_time_s"] < 60.0  # it moved on (no simulation of the rest)
-    # The same run with the default budget (300 s here) completes and is verified.
+    # The same run with the default budget (300 s here) completes and is verified, and
+    # takes longer: the stopped one moved on without simulating or verifying the rest.
     ok = run_one(make_tasks(_spec(), None)[0])
     assert ok["status"] in ("ok", "claim_failed") and ok["claims"]
+    assert record["wall_time_s"] < ok["wall_time_s"]
 
 
 def test_the_budget_is_not_part_of_the_run_key():
