@@ -83,6 +83,7 @@ from drake_exo.blocks.reshaper_protocol import (
     ReshaperSetup,
     optional_reshaper_outputs,
 )
+from drake_exo.blocks.sampled_controller import sampled_if_configured
 from drake_exo.blocks.tracking_diagnostics import TrackingDiagnostics
 from drake_exo.blocks.trajectory_reshaper import RESHAPER_KINDS, TrajectoryReshaper
 from drake_exo.config_io import ConfigError
@@ -101,15 +102,18 @@ BLOCKS = {
     "outer_loop": ("trajectory_reshaper", *(f"reshaper_{name}" for name in RESHAPER_DEFAULTS),
                    "impedance_model_inputs", "impedance_model", "impedance_model_outputs",
                    "joint_reference"),
-    "inner_loop": ("encoders", "interaction_torque", "controller", "controller_diagnostics",
+    "inner_loop": ("encoders", "interaction_torque", "interaction_torque_sample", "controller",
+                   "controller_diagnostics",
                    "actuators", "actuator_faults"),
     "exoskeleton": ("plant", "scene_graph", "handle_force", "minus_f_dis", "joint_stops",
                     "applied_generalized_force"),
     "disturbance": ("disturbance", "disturbance_bias", "disturbance_sum"),
 }
-#: Exported outputs that exist only when configured (``measured_state``: faulty encoders);
+#: Exported outputs that exist only when configured (``measured_state``: faulty encoders;
+#: ``controller_sample``, ``sample_adaptive_state``: ``controller.update: sampled``);
 #: ``log_periods`` may name them either way.
-OPTIONAL_OUTPUTS = ("measured_state", "adaptive_state_derivative")
+OPTIONAL_OUTPUTS = ("measured_state", "adaptive_state_derivative", "controller_sample",
+                    "sample_adaptive_state")
 #: A logged name "<output><suffix>" logs <output> a second time, at another period.
 LOG_SUFFIXES = ("_adaptive", "_sensor")
 
@@ -286,7 +290,8 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
     (applied), ``tau_command``, ``tau_e``, ``f_dis``, ``diagnostics``, ``adaptive_state``
     (the controller's weights and observer, layout ``controller.layout.state_slices``),
     ``adaptive_state_derivative`` (its rate), ``joint_reference`` ([q_r*; q̇_r*; q̈_r*], the
-    controller's input),
+    controller's input), with ``controller.update: sampled`` also ``controller_sample`` and
+    ``sample_adaptive_state`` (``blocks.sampled_controller``),
     ``residual`` and ``gap`` (PDNN), ``latch_time`` (t_i of the last latched window, −1
     before the first).
 
@@ -339,18 +344,30 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
     # inner_loop: τ_e = Jᵀ F_measured, the BLF adaptive controller, actuator saturation.
     interaction = builder.AddNamedSystem("interaction_torque",
                                          InteractionTorque(kinematics, laws))
-    controller = builder.AddNamedSystem("controller", make_controller(scenario, laws))
+    controller = builder.AddNamedSystem("controller", sampled_if_configured(
+        make_controller(scenario, laws), scenario.controller))  # controller.update
     tau_command, tau = AddActuators(builder, scenario.actuators, exo.geometry.effort_limits,
-                                    laws)
-    measured_state = state
+                                    laws, scenario.loop_time_scale())
+    measured_state = sampled_state = state
     if scenario.encoders.active:  # only then: ideal encoders add no system
         encoders = builder.AddNamedSystem("encoders", Encoders(scenario.encoders, scenario.seed))
         builder.Connect(state, encoders.get_input_port())
-        measured_state = encoders.get_output_port()
+        measured_state = encoders.GetOutputPort("measured_state")
+        sampled_state = encoders.GetOutputPort("measured_sample")
     builder.Connect(measured_state, interaction.GetInputPort("state"))
     builder.Connect(force.F_measured, interaction.GetInputPort("F_measured"))
-    builder.Connect(interaction.get_output_port(), controller.GetInputPort("tau_e"))
-    builder.Connect(measured_state, controller.GetInputPort("state"))
+    if scenario.controller.update == "sampled":
+        # Sample, then compute: at t_k a sampled controller reads the samples the encoders and
+        # the force sensor take at t_k (their held outputs still show t_{k−1}'s then).
+        seen = builder.AddNamedSystem("interaction_torque_sample",
+                                      InteractionTorque(kinematics, laws))
+        builder.Connect(sampled_state, seen.GetInputPort("state"))
+        builder.Connect(force.F_sample, seen.GetInputPort("F_measured"))
+        builder.Connect(seen.get_output_port(), controller.GetInputPort("tau_e"))
+        builder.Connect(sampled_state, controller.GetInputPort("state"))
+    else:
+        builder.Connect(interaction.get_output_port(), controller.GetInputPort("tau_e"))
+        builder.Connect(measured_state, controller.GetInputPort("state"))
     builder.Connect(joints.GetOutputPort("joint_reference"),
                     controller.GetInputPort("reference"))
     builder.Connect(controller.GetOutputPort("tau"), tau_command)
@@ -389,7 +406,8 @@ def build_diagram(scenario: Scenario, log_periods: Mapping[str, float] | None = 
         builder.Connect(measured_state, monitor.GetInputPort("state"))
         builder.Connect(joints.GetOutputPort("joint_reference"),
                         monitor.GetInputPort("reference"))
-    for name in ("diagnostics", "adaptive_state", "adaptive_state_derivative"):
+    for name in ("diagnostics", "adaptive_state", "adaptive_state_derivative",
+                 "controller_sample", "sample_adaptive_state"):
         if controller.HasOutputPort(name):  # baselines have no adaptive state rate
             exports[name] = controller.GetOutputPort(name)
         elif monitor is not None and monitor.HasOutputPort(name):

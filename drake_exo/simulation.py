@@ -23,8 +23,8 @@ from drake_exo.laws.law_set import PAPER_LAWS, Laws
 from drake_exo.scenario import Scenario
 
 __all__ = ["ADAPTIVE_INPUTS", "ADAPTIVE_PORTS", "LOGGED_PORTS", "SENSOR_PORTS", "RunResult",
-           "log_periods", "logged_signals", "sensor_log_period", "simulate",
-           "simulator_config"]
+           "WallTimeExceededError", "log_periods", "logged_signals", "sensor_log_period",
+           "simulate", "simulator_config"]
 
 #: Exported ports of the Fig. 2 diagram that a run records.
 #: (``x_d``, ``x_r``, ``q_r`` and ``qdot_r`` are taken from the logs of ``desired``,
@@ -38,14 +38,24 @@ LOGGED_PORTS = ("state", "desired", "reference", "F_h", "F_measured", "tau",
 #: ``t_sensor``): where the measured force changes, so the impedance model (8) and the
 #: sensor model can be re-derived between its samples.
 SENSOR_PORTS = ("F_h", "F_measured", "desired", "reference")
-#: Logged every ``weights_log_period``, with the sample times ``t_adaptive``.
-ADAPTIVE_PORTS = ("adaptive_state", "adaptive_state_derivative")
+#: Logged every ``weights_log_period``, with the sample times ``t_adaptive`` (the last two
+#: only with ``controller.update: sampled``: the latest sample's inputs, τ_k and x_k).
+ADAPTIVE_PORTS = ("adaptive_state", "adaptive_state_derivative", "controller_sample",
+                  "sample_adaptive_state")
 #: Also logged at the adaptive samples, as ``<name>_adaptive``: what the controller saw at
 #: the very instant its state and rate were logged. The two publish grids (k·0.01 s and
 #: k·0.05 s in floating point) differ by an ulp, and update events (sensor samples, latches)
 #: at the shared nominal time fall between them, so the 100 Hz samples are not that instant.
 ADAPTIVE_INPUTS = ("state", "joint_reference", "tau_e", "tau", "tau_command", "f_dis",
                    "F_h", "diagnostics", "measured_state")  # the last with faulty encoders
+
+
+class WallTimeExceededError(RuntimeError):
+    """``simulate``'s wall-time budget ran out; ``sim_time`` [s] is how far the run got."""
+
+    def __init__(self, message: str, sim_time: float):
+        super().__init__(message)
+        self.sim_time = sim_time
 
 
 class _DeferredSignals:
@@ -168,7 +178,7 @@ def simulate(scenario: Scenario, *, log_period: float = 0.01,
              weights_log_period: float = 0.05, progress: bool = False,
              duration: float | None = None, on_barrier: str = "raise",
              on_advance: Callable[[float], None] | None = None,
-             laws: Laws = PAPER_LAWS) -> RunResult:
+             laws: Laws = PAPER_LAWS, wall_time_budget: float | None = None) -> RunResult:
     """Builds Fig. 2 for ``scenario`` and simulates it to ``duration`` (default: the
     scenario's). Signals are logged every ``log_period``; the controller's 1542 adaptive
     states and their rates every ``weights_log_period`` (as ``adaptive_state`` and
@@ -181,6 +191,9 @@ def simulate(scenario: Scenario, *, log_period: float = 0.01,
     violation's ``time`` and ``message`` (None if the barrier held). ``on_advance(t)`` is
     called after each of the 100 equal chunks of simulated time (e.g. to sample memory use).
     ``laws`` are the equations the blocks evaluate (``build_diagram``).
+    ``wall_time_budget`` [s] (None: none) bounds the simulation's wall time: the monitor
+    stops the run at the first step past it and ``WallTimeExceededError`` is raised (a campaign
+    records it as a ``timeout``).
     """
     if on_barrier not in ("raise", "stop", "continue"):
         raise ValueError(f"on_barrier must be raise, stop or continue, got {on_barrier!r}")
@@ -203,9 +216,14 @@ def simulate(scenario: Scenario, *, log_period: float = 0.01,
     succeeded = EventStatus.Succeeded()
 
     deferred = _DeferredSignals()
+    deadline = {"at": math.inf, "hit": None}
 
     def monitor(root_context) -> EventStatus:
         deferred.deliver()  # a SIGINT or SIGTERM that arrived during the step raises here
+        if time.perf_counter() > deadline["at"]:
+            deadline["hit"] = (f"wall-time budget of {wall_time_budget:g} s exceeded at t = "
+                               f"{root_context.get_time():.6f} s of {end:g} s simulated")
+            return EventStatus.Failed(None, deadline["hit"])
         # Theorem 5's barrier at every accepted step; the controller words the failure.
         # z1 = q − q_r* with q_r* = Ω⁻¹(x_r), as JointReference computes it, but from the
         # impedance model's state: the controller's own z1 would cost a full evaluation of
@@ -231,7 +249,14 @@ def simulate(scenario: Scenario, *, log_period: float = 0.01,
     end = scenario.duration if duration is None else duration
     report = _Progress(end, progress)
     wall_start = time.perf_counter()
-    simulator.Initialize()
+    if wall_time_budget is not None:
+        deadline["at"] = wall_start + float(wall_time_budget)
+    try:
+        simulator.Initialize()  # the monitor runs here too: a budget may run out already
+    except RuntimeError:
+        if deadline["hit"] is not None:
+            raise WallTimeExceededError(deadline["hit"], context.get_time()) from None
+        raise
     try:
         with deferred:
             for t in np.linspace(0.0, end, 101)[1:]:
@@ -240,6 +265,8 @@ def simulate(scenario: Scenario, *, log_period: float = 0.01,
                 if on_advance is not None:
                     on_advance(t)
     except RuntimeError:
+        if deadline["hit"] is not None:
+            raise WallTimeExceededError(deadline["hit"], context.get_time()) from None
         if on_barrier != "stop" or not broken:
             raise
         end = context.get_time()  # stopped at the barrier: a result, not an error

@@ -13,7 +13,7 @@ from drake_exo.verification.claims import Claim, claim, diagnostic, not_availabl
 from drake_exo.verification.law_oracle import LawOracle
 
 __all__ = ["IDENTITY_TOLERANCE", "LAW_IDS", "LAW_TOLERANCE", "PRIOR_IDS", "PRIOR_TOLERANCE",
-           "law_claims", "oracle_for", "prior_claims"]
+           "law_blocks", "law_claims", "oracle_for", "prior_claims"]
 
 
 #: Tolerance of the re-derived laws (relative to each signal's largest value over the run).
@@ -40,6 +40,11 @@ _LAW_BLOCKS = (("laws.W_D", ("W_D",), "(45)", "Ŵ̇_D, D-network law"),
 LAW_IDS = ("laws.tau", "laws.f_hat", "laws.residual", *(b[0] for b in _LAW_BLOCKS))
 #: The claims of ``prior_claims``.
 PRIOR_IDS = ("prior.D", "prior.C", "prior.G")
+
+
+def law_blocks() -> tuple:
+    """(claim id, state blocks, equation, text) of each adaptive-state rate claim."""
+    return _LAW_BLOCKS
 
 
 def law_claims(scenario: Scenario, s: dict, plant) -> list[Claim]:
