@@ -225,13 +225,9 @@ def _run(args) -> int:
     kinds = _names(args.controllers, list(CONTROLLER_KINDS), "controllers")
     for name in names:  # bad scenarios (and --duration) fail before any simulation
         make_scenario(name, kinds[0], True, args.duration)
-    folder = StagedFolder(args.out, "baselines", args.overwrite)
-    try:
+    with StagedFolder(args.out, "baselines", args.overwrite) as folder:
         _run_all(names, kinds, args.duration, folder.path)
-    except BaseException:
-        folder.abort()
-        raise
-    print(f"baselines written to {folder.commit()}", file=sys.stderr)
+    print(f"baselines written to {folder.out}", file=sys.stderr)
     return 0
 
 

@@ -261,13 +261,9 @@ def _guarded(args) -> int:
     # The overrides are checked here, once: inside a benchmark a bad one would only be a
     # failed row of its table.
     load_scenario(None, args.set)
-    folder = StagedFolder(args.out, "benchmarks", args.overwrite)
-    try:
+    with StagedFolder(args.out, "benchmarks", args.overwrite) as folder:
         _run(args, which, folder.path)
-    except BaseException:
-        folder.abort()
-        raise
-    print(f"\nwrote {folder.commit() / 'benchmarks.json'}")
+    print(f"\nwrote {folder.out / 'benchmarks.json'}")
     return 0
 
 

@@ -64,14 +64,8 @@ def _run(args) -> int:
     names = args.scenarios or [p.stem for p in sorted(SCENARIOS_DIR.glob("*.yaml"))]
     if args.results_root is not None:
         return _verify_all(args, names, args.results_root)
-    folder = StagedFolder(args.out, "lyapunov_boundedness", args.overwrite)
-    try:
-        code = _verify_all(args, names, folder.path)
-    except BaseException:
-        folder.abort()
-        raise
-    folder.commit()
-    return code
+    with StagedFolder(args.out, "lyapunov_boundedness", args.overwrite) as folder:
+        return _verify_all(args, names, folder.path)
 
 
 def _verify_all(args, names: list[str], root: Path) -> int:

@@ -74,14 +74,8 @@ def _run(args) -> int:
                           ("--reshaping-duration", args.reshaping_duration)):
         check_positive(COMMAND_LINE, option, value, maximum=MAX_DURATION, unit=" s")
     load_scenario(args.scenario)  # a bad scenario fails before any run
-    folder = StagedFolder(args.out, "mutation_study", args.overwrite)
-    try:
-        code = _study(args, names, folder.path)
-    except BaseException:
-        folder.abort()
-        raise
-    folder.commit()
-    return code
+    with StagedFolder(args.out, "mutation_study", args.overwrite) as folder:
+        return _study(args, names, folder.path)
 
 
 def _study(args, names: list[str], out: Path) -> int:

@@ -133,16 +133,11 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     def run() -> int:
-        folder = StagedFolder(args.out, "pdnn_convergence", args.overwrite)
-        try:
+        with StagedFolder(args.out, "pdnn_convergence", args.overwrite) as folder:
             result, fig = study()
             _print_table(result)
             fig.savefig(folder.path / "pdnn_gap.png", dpi=120)
             (folder.path / "pdnn_convergence.json").write_text(json.dumps(result, indent=2))
-        except BaseException:
-            folder.abort()
-            raise
-        folder.commit()
         return 0
 
     return run_guarded(run, "pdnn_convergence")

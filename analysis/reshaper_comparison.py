@@ -356,13 +356,9 @@ def main(argv: list[str] | None = None) -> int:
             make_scenario(name, kinds[0], args.duration, args.overrides)
         for name in places if controllers else ():
             baselines.make_scenario(name, "pd_gravity", True, args.controller_duration)
-        folder = StagedFolder(args.out, "reshaper_comparison", args.overwrite)
-        try:
+        with StagedFolder(args.out, "reshaper_comparison", args.overwrite) as folder:
             _run_all(names, kinds, args, controllers, places, folder.path)
-        except BaseException:
-            folder.abort()
-            raise
-        print(f"written to {folder.commit()}", file=sys.stderr)
+        print(f"written to {folder.out}", file=sys.stderr)
         return 0
 
     return run_guarded(run, prog="reshaper_comparison")

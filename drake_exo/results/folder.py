@@ -378,7 +378,8 @@ def remove_stale_staging(parent: Path) -> list[Path]:
 
 
 class StagedFolder:
-    """A folder written in a hidden staging sibling and renamed into place on ``commit``.
+    """A folder written in a hidden staging sibling and renamed into place on ``commit``;
+    as a context manager, committed at the end of the block or removed if it raises.
 
     Construction checks the target (``check_output_folder``) and creates the staging folder,
     so a refused or unwritable destination fails before any work starts.
@@ -405,6 +406,17 @@ class StagedFolder:
     def path(self) -> Path:
         """Where to write the files now (the staging folder)."""
         return self.staging
+
+    def __enter__(self) -> StagedFolder:
+        return self
+
+    def __exit__(self, kind, error, traceback) -> None:
+        """Commits when the block ends normally; removes the staging folder when it raises
+        (an interrupt included), leaving the target as it was."""
+        if kind is None:
+            self.commit()
+        else:
+            self.abort()
 
     def commit(self) -> Path:
         """Marks the staging folder as ours and renames it to the target, replacing an empty

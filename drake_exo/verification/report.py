@@ -45,18 +45,14 @@ def run_verification(results: Path, out: Path | None = None, plots: bool = True,
     # Links resolved; only an earlier report is replaced (a results folder or a campaign
     # that RESULTS/verification or --out points to is refused, untouched).
     check_output_folder(out, overwrite or default, kind="verification")
-    folder = StagedFolder(out, "verification", overwrite=overwrite or default)
-    try:
+    with StagedFolder(out, "verification", overwrite=overwrite or default) as folder:
         v = verify(scenario, signals)
         v.claims += summary_claims(scenario, signals, summary, str(results / "summary.json"))
         _write_files(v, results, folder.path, plots,
                      f"{Path(str(summary['scenario'].get('source', ''))).stem}: "
                      f"{summary['scenario'].get('description', '')} ({results})"
                      if isinstance(summary.get("scenario"), dict) else str(results))
-    except BaseException:
-        folder.abort()
-        raise
-    out = folder.commit()
+    out = folder.out
     failed = [c for c in v.claims if c.status == "fail"]
     for c in failed:
         print(f"FAILED {c.id}: {c.statement}: {c.measured!r} {c.relation} {c.bound!r} "
@@ -255,10 +251,6 @@ def write_report(v: Verification, results: Path, out: Path, plots: bool = True,
     """Writes the report into ``out`` atomically (``results.folder.StagedFolder``): an earlier
     report of ours there is replaced (unless ``overwrite`` is False), anything else is
     refused."""
-    folder = StagedFolder(out, "verification", overwrite=overwrite)
-    try:
+    with StagedFolder(out, "verification", overwrite=overwrite) as folder:
         _write_files(v, results, folder.path, plots)
-    except BaseException:
-        folder.abort()
-        raise
-    return folder.commit()
+    return folder.out
