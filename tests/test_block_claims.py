@@ -206,7 +206,7 @@ def test_actuators_fail_on_an_undeclared_loss(short):
 def test_actuators_with_a_lag_and_a_loss(faulty):
     scenario, s = faulty
     c = _one(actuator_claims(scenario, s))
-    assert c.status == "pass" and "lag T = 0.01 s" in c.detail, c
+    assert c.status == "pass" and "lag T = 0.01 s" in c.detail and "not compared" in c.detail, c
     # Measured: 0.66 (no lag), 0.25 (T = 0.02 s), 0.30 (no loss) against the bound 0.15.
     for declared in (dict(torque_lag=0.0), dict(torque_lag=0.02), dict(loss_duration=0.0)):
         wrong = _declared(scenario, "actuators", **declared)

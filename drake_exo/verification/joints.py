@@ -21,7 +21,8 @@ from drake_exo.blocks.exoskeleton import HANDLE_BODY, AddExoskeletonPlant
 from drake_exo.scenario import Scenario
 from drake_exo.verification.claims import Claim, claim, not_available
 
-__all__ = ["ACTUATOR_TOLERANCE", "LAG_TOLERANCE", "ROUNDING_TOLERANCE", "HandleKinematics",
+__all__ = ["ACTUATOR_TOLERANCE", "LAG_TOLERANCE", "RECOVERY_LAGS", "ROUNDING_TOLERANCE",
+           "HandleKinematics",
            "actuator_claims", "first_order", "interaction_claims", "joint_reference_claims",
            "lag_response", "relative_deviation"]
 
@@ -42,6 +43,8 @@ ACTUATOR_TOLERANCE = ROUNDING_TOLERANCE
 #: peak command held over a few T, a missing or undeclared lag, or T wrong by 2× fails; a
 #: lag shorter than half the log period cannot be resolved (n/a).
 LAG_TOLERANCE = 0.15
+#: After a loss of actuation the check restarts this many lags T later (``actuator_claims``).
+RECOVERY_LAGS = 3.0
 
 _X, _Z = 0, 2  # rows of the world frame's x and z in Drake's 3-vectors
 
@@ -182,16 +185,20 @@ def first_order(alpha: np.ndarray, forced: np.ndarray, hold: np.ndarray | None =
     return out
 
 
-def lag_response(u: np.ndarray, t: np.ndarray, T: float) -> np.ndarray:
-    """τ_a [N m] at the samples t of T τ̇_a = u − τ_a, τ_a(t_0) = 0, u (samples × joints)
-    linearly interpolated between its samples: over [t_k, t_k + h] exactly
-    τ_a ← α τ_a + (1 − α) u_k + (u_{k+1} − u_k)(1 − T (1 − α) / h), α = exp(−h / T). The logged
-    τ never enters: the whole run is propagated from the drives' switch-on."""
+def lag_response(u: np.ndarray, t: np.ndarray, T: float,
+                 initial: np.ndarray | None = None) -> np.ndarray:
+    """τ_a [N m] at the samples t of T τ̇_a = u − τ_a, τ_a(t_0) = ``initial`` (0: the drives'
+    switch-on), u (samples × joints) linearly interpolated between its samples: over
+    [t_k, t_k + h] exactly τ_a ← α τ_a + (1 − α) u_k + (u_{k+1} − u_k)(1 − T (1 − α) / h),
+    α = exp(−h / T). The logged τ enters only as ``initial``: the rest is propagated."""
     h = np.diff(t)[:, None]
     alpha = np.exp(-h / T)
     ramp = 1.0 - T * (1.0 - alpha) / np.where(h > 0, h, 1.0)
     forced = (1.0 - alpha) * u[:-1] + (u[1:] - u[:-1]) * ramp
-    return np.vstack((np.zeros((1, u.shape[1])), first_order(alpha, forced)))
+    y0 = np.zeros(u.shape[1]) if initial is None else np.asarray(initial, float)
+    if len(forced):
+        forced[0] += alpha[0] * y0
+    return np.vstack((y0[None, :], first_order(alpha, forced)))
 
 
 def actuator_claims(scenario: Scenario, s: dict) -> list[Claim]:
@@ -217,8 +224,22 @@ def actuator_claims(scenario: Scenario, s: dict) -> list[Claim]:
         return [not_available(cid, "applied τ through the actuator model", "ActuatorConfig",
                               f"torque_lag T = {T:g} s is shorter than half the {h:g} s log "
                               "period: the log cannot resolve the lag's input")]
+    recovery = ""
     if T > 0:
         mine = on[:, None] * lag_response(u, t, T)
+        back = np.flatnonzero(on[1:] > on[:-1])  # the drives back on after the loss
+        if len(back):
+            # The arm falls during the loss and is caught after it: τ_command swings by
+            # N m within a log period, which the log cannot resolve. The check skips
+            # RECOVERY_LAGS lags after the loss and restarts from the logged τ_a there.
+            end = t[back[0] + 1]
+            k = int(np.searchsorted(t, end + RECOVERY_LAGS * T))
+            skipped = slice(back[0] + 1, k)
+            mine[skipped] = tau[skipped]
+            if k < len(t):
+                mine[k:] = lag_response(u[k:], t[k:], T, tau[k])
+            recovery = (f"; {k - back[0] - 1} samples in the {RECOVERY_LAGS:g} T after the "
+                        "loss not compared")
         bound, model = LAG_TOLERANCE, f"lag T = {T:g} s (interpolated between samples)"
     else:
         mine, bound, model = on[:, None] * u, ACTUATOR_TOLERANCE, (
@@ -231,7 +252,7 @@ def actuator_claims(scenario: Scenario, s: dict) -> list[Claim]:
     loss = (f"loss on [{a.loss_start:g}, {a.loss_start + a.loss_duration:g}) s"
             if a.loss_duration > 0 else "no loss")
     detail = (f"{detail}; limits ±{_vector(upper)} N m, {clipped} "
-              f"samples clipped; {model}; {loss}")
+              f"samples clipped; {model}; {loss}{recovery}")
     return [claim(cid, "the applied τ equals the declared actuator model applied to the "
                   "logged τ_command (max |difference| / max |sat(τ_command)|)",
                   "blocks.actuators: sat, T τ̇_a = sat − τ_a, loss", measured, "<=", bound,
