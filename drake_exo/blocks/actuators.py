@@ -97,8 +97,8 @@ def AddActuators(builder: DiagramBuilder, config: ActuatorConfig,
         on = if_then_else(logical_and(t >= t0, t < t1), 0.0, 1.0)
         if lag:  # T τ̇_a = τ_sat − τ_a, τ = on(t) τ_a
             x = MakeVectorVariable(len(limits), "tau_a")
-            faults = SymbolicVectorSystem(time=t, state=x, input=u,
-                                          dynamics=(u - x) / T,
+            rates = [(ui - xi) / T for ui, xi in zip(u, x, strict=True)]  # not numpy's ufunc
+            faults = SymbolicVectorSystem(time=t, state=x, input=u, dynamics=rates,
                                           output=[on * v for v in x])
         else:  # τ = on(t) τ_sat, one dummy state (module docstring)
             x = MakeVectorVariable(1, "dummy")
