@@ -55,7 +55,7 @@ import numpy as np
 from drake_exo.campaign.report import wilson_interval
 from drake_exo.campaign.runner import RECORDS, run_tasks
 from drake_exo.campaign.scheduler import (
-    DEFAULT_CONNECT_TIMEOUT,
+    add_cluster_arguments,
     check_connect_timeout,
     check_scheduler_address,
     check_workers,
@@ -386,14 +386,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="loop delays [ms], comma-separated")
     parser.add_argument("--duration", type=float, default=DURATION, help="per run [s]")
     parser.add_argument("--scenarios", default=",".join(SCENARIOS))
-    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                        help="a running Dask scheduler (default: a local cluster)")
-    parser.add_argument("--workers", type=int, default=None,
-                        help="local cluster size (default: one worker per core)")
-    parser.add_argument("--connect-timeout", type=float, default=DEFAULT_CONNECT_TIMEOUT,
-                        metavar="SECONDS",
-                        help="how long --scheduler has to answer (default "
-                             f"{DEFAULT_CONNECT_TIMEOUT:g} s)")
+    add_cluster_arguments(parser)
     parser.add_argument("--resume", action="store_true")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace --out if it is an earlier digital_controller folder")

@@ -16,7 +16,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from drake_exo.campaign.runner import DEFAULT_CONNECT_TIMEOUT, run_campaign
+from drake_exo.campaign.runner import run_campaign
+from drake_exo.campaign.scheduler import add_cluster_arguments
 from drake_exo.campaign.spec import CampaignSpec
 from drake_exo.cli import EXIT_INTERRUPTED, EXIT_TERMINATED, Terminated, run_guarded
 from drake_exo.config_io import COMMAND_LINE, ConfigError
@@ -48,15 +49,7 @@ def make_parser(d: CampaignSpec) -> argparse.ArgumentParser:
     parser.add_argument("--runs", type=int, default=d.runs)
     parser.add_argument("--duration", type=float, default=d.duration)
     parser.add_argument("--seed", type=int, default=d.seed)
-    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                        help="a running Dask scheduler, e.g. tcp://10.0.0.5:8786 "
-                             "(default: a local cluster)")
-    parser.add_argument("--workers", type=int, default=None,
-                        help="local cluster size (default: one worker per core)")
-    parser.add_argument("--connect-timeout", type=float, default=DEFAULT_CONNECT_TIMEOUT,
-                        metavar="SECONDS",
-                        help="how long --scheduler has to answer (default "
-                             f"{DEFAULT_CONNECT_TIMEOUT:g} s)")
+    add_cluster_arguments(parser)
     parser.add_argument("--overwrite", action="store_true",
                         help="replace --out if it is an earlier drake-exo campaign folder")
     parser.add_argument("--resume", action="store_true",

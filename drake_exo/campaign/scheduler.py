@@ -21,9 +21,16 @@ import time
 
 from drake_exo.config_io import COMMAND_LINE, ConfigError
 
-__all__ = ["DEFAULT_CONNECT_TIMEOUT", "MAX_CONNECT_TIMEOUT", "MAX_WORKERS",
-           "check_connect_timeout", "check_scheduler_address", "check_workers",
-           "probe_scheduler"]
+__all__ = [
+    "DEFAULT_CONNECT_TIMEOUT",
+    "MAX_CONNECT_TIMEOUT",
+    "MAX_WORKERS",
+    "add_cluster_arguments",
+    "check_connect_timeout",
+    "check_scheduler_address",
+    "check_workers",
+    "probe_scheduler",
+]
 
 #: How long a scheduler has to answer [s] (``--connect-timeout``): on a network that
 #: reaches it, a Dask scheduler answers in milliseconds.
@@ -33,6 +40,19 @@ MAX_CONNECT_TIMEOUT = 3600.0
 #: Most worker processes of a local cluster (``--workers``): each holds a whole drake_exo.
 MAX_WORKERS = 256
 _ADDRESS = re.compile(r"(tcp|tls)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9][A-Za-z0-9.\-]*):([0-9]+)")
+
+
+def add_cluster_arguments(parser) -> None:
+    """The options every campaign script shares: --scheduler, --workers, --connect-timeout."""
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="a running Dask scheduler, e.g. tcp://10.0.0.5:8786 "
+                             "(default: a local cluster)")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="local cluster size (default: one worker per core)")
+    parser.add_argument("--connect-timeout", type=float, default=DEFAULT_CONNECT_TIMEOUT,
+                        metavar="SECONDS",
+                        help="how long --scheduler has to answer (default "
+                             f"{DEFAULT_CONNECT_TIMEOUT:g} s)")
 
 
 def _split(address: str) -> tuple[str, int]:

@@ -13,7 +13,7 @@ from drake_exo.verification.claims import Claim, claim, diagnostic, not_availabl
 from drake_exo.verification.law_oracle import LawOracle
 
 __all__ = ["IDENTITY_TOLERANCE", "LAW_IDS", "LAW_TOLERANCE", "PRIOR_IDS", "PRIOR_TOLERANCE",
-           "law_blocks", "law_claims", "oracle_for", "prior_claims"]
+           "law_blocks", "law_claims", "oracle_for", "prior_claims", "relative_error"]
 
 
 #: Tolerance of the re-derived laws (relative to each signal's largest value over the run).
@@ -23,6 +23,14 @@ __all__ = ["IDENTITY_TOLERANCE", "LAW_IDS", "LAW_TOLERANCE", "PRIOR_IDS", "PRIOR
 LAW_TOLERANCE = 1e-8
 #: Algebraic identities of the proofs evaluated at one instant: rounding only, as above.
 IDENTITY_TOLERANCE = 1e-8
+
+
+def relative_error(mine: np.ndarray, logged: np.ndarray) -> tuple[float, float]:
+    """(max |mine − logged| / max |logged| (absolute when the logged values are all 0),
+    max |logged|)."""
+    scale = float(np.max(np.abs(logged)))
+    err = float(np.max(np.abs(mine - logged)))
+    return (err / scale if scale > 0 else err), scale
 
 
 def oracle_for(scenario: Scenario, plant: PlantModel) -> LawOracle:
@@ -77,11 +85,6 @@ def law_claims(scenario: Scenario, s: dict, plant) -> list[Claim]:
         der.append(v.derivative)
     tau, f_hat, res, der = map(np.array, (tau, f_hat, res, der))
 
-    def rel(mine, logged):
-        scale = float(np.max(np.abs(logged)))
-        err = float(np.max(np.abs(mine - logged)))
-        return (err / scale if scale > 0 else err), scale
-
     out = []
     logged_f_hat = diagnostic(s, "f_hat", "diagnostics_adaptive")
     logged_residual = diagnostic(s, "f_residual", "diagnostics_adaptive")
@@ -90,13 +93,13 @@ def law_claims(scenario: Scenario, s: dict, plant) -> list[Claim]:
             ("laws.f_hat", f_hat, logged_f_hat, "(44)", "f̂ = ẑ − K_d x2"),
             ("laws.residual", res, logged_residual, "(48), README",
              "torque residual r of the f̃ surrogate")):
-        e, scale = rel(mine, logged)
+        e, scale = relative_error(mine, logged)
         out.append(claim(id_, f"{text} re-derived from the logged signals equals the logged "
                          "one (max |difference| / max |logged|)", eq, e, "<=", LAW_TOLERANCE,
                          "", f"max |logged| = {scale:.4g}; {len(X)} samples"))
     for id_, keys, eq, text in _LAW_BLOCKS:
         cols = np.concatenate([np.arange(X.shape[1])[oracle.sl[k]] for k in keys])
-        e, scale = rel(der[:, cols], Xd[:, cols])
+        e, scale = relative_error(der[:, cols], Xd[:, cols])
         out.append(claim(id_, f"{text}: the logged rate equals the law re-derived from the "
                          "logged signals (max |difference| / max |logged rate|)", eq, e, "<=",
                          LAW_TOLERANCE, "", f"max |logged rate| = {scale:.4g}"))

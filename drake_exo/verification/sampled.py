@@ -28,7 +28,13 @@ import numpy as np
 from drake_exo.blocks.sampled_controller import sample_layout
 from drake_exo.scenario import Scenario
 from drake_exo.verification.claims import Claim, claim, diagnostic, not_available
-from drake_exo.verification.law_claims import LAW_IDS, LAW_TOLERANCE, law_blocks, oracle_for
+from drake_exo.verification.law_claims import (
+    LAW_IDS,
+    LAW_TOLERANCE,
+    law_blocks,
+    oracle_for,
+    relative_error,
+)
 from drake_exo.verification.law_oracle import blf_values
 from drake_exo.verification.proofs import PROOF_IDS
 
@@ -84,11 +90,6 @@ def sampled_law_claims(scenario: Scenario, s: dict, plant) -> list[Claim]:
         der.append(v.derivative)
     tau, f_hat, res, der = map(np.array, (tau, f_hat, res, der))
 
-    def rel(mine, logged):
-        scale = float(np.max(np.abs(logged)))
-        err = float(np.max(np.abs(mine - logged)))
-        return (err / scale if scale > 0 else err), scale
-
     c = scenario.controller
     where = (f"per sample: {len(rows)} logged samples of the controller at T_s = "
              f"{c.sample_period:g} s ({c.discretization})")
@@ -99,13 +100,13 @@ def sampled_law_claims(scenario: Scenario, s: dict, plant) -> list[Claim]:
              "f̂_k = ẑ_k − K_d x2,k"),
             ("laws.residual", res, diagnostic(s, "f_residual", "diagnostics_adaptive")[rows],
              "(48), README", "torque residual r_k of the f̃ surrogate")):
-        e, scale = rel(mine, logged)
+        e, scale = relative_error(mine, logged)
         out.append(claim(id_, f"{text} re-derived from the controller's sample (x_k, y_k) "
                          "equals the one it computed (max |difference| / max |computed|)", eq,
                          e, "<=", LAW_TOLERANCE, "", f"{where}; max |computed| = {scale:.4g}"))
     for id_, keys, eq, text in law_blocks():
         cols = np.concatenate([np.arange(n)[oracle.sl[k]] for k in keys])
-        e, scale = rel(der[:, cols], F[rows][:, cols])
+        e, scale = relative_error(der[:, cols], F[rows][:, cols])
         out.append(claim(id_, f"{text}: the rate f_k the controller stepped with equals the "
                          "law re-derived at its sample (max |difference| / max |rate|)", eq, e,
                          "<=", LAW_TOLERANCE, "", f"{where}; max |rate| = {scale:.4g}"))
@@ -114,7 +115,7 @@ def sampled_law_claims(scenario: Scenario, s: dict, plant) -> list[Claim]:
     if c.discretization == "adams_bashforth2":
         increment = h * (1.5 * F[rows] - 0.5 * used[rows, n:])
     step = X[rows] - used[rows, :n]
-    e, scale = rel(step, increment)
+    e, scale = relative_error(step, increment)
     formula = ("x_{k+1} − x_k = T_s(3f_k − f_{k−1})/2" if c.discretization == "adams_bashforth2"
                else "x_{k+1} − x_k = T_s f_k")
     out.append(claim("laws.discrete_step", f"the controller's states advance by "
